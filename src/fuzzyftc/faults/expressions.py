@@ -1,0 +1,279 @@
+"""Arithmetic expressions in scenario files, parsed by a whitelist and compiled to a stack program.
+
+A fault's ``rho`` or ``ubar`` may be a string such as ``"(4 + x11)*cos(2*t) - (2 + x12)*sin(2*t)"``
+(Table 6). The string is parsed with :func:`ast.parse` and every node is checked against a
+whitelist: numbers, the names of time, states and inputs, ``+ - * / **``, unary minus and calls
+of the math functions in ``FUNCTIONS``. Anything else (attribute access, subscripts other than
+``x[i]``/``u[i]`` with a literal index, lambdas, comprehensions, keywords, unknown names,
+strings, ...) is refused with a message naming it. Nothing is ever passed to ``eval``: the
+checked tree is translated into a postfix program of op codes that the compiled loop runs on a
+small stack (:func:`evaluate_program`).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+# op codes
+CONST, VAR, ADD, SUB, MUL, DIV, POW, NEG = range(8)
+_UNARY = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "exp", "log",
+          "log10", "sqrt", "abs", "sign", "floor", "ceil", "step")
+_BINARY = ("atan2", "min", "max", "hypot")
+UNARY_BASE = 16
+BINARY_BASE = 48
+FUNCTIONS = {name: UNARY_BASE + i for i, name in enumerate(_UNARY)}
+FUNCTIONS.update({name: BINARY_BASE + i for i, name in enumerate(_BINARY)})
+CONSTANTS = {"pi": math.pi, "e": math.e}
+MAX_STACK = 64
+_BINOPS = {ast.Add: ADD, ast.Sub: SUB, ast.Mult: MUL, ast.Div: DIV, ast.Pow: POW}
+
+
+class ExpressionError(ValueError):
+    """An expression that the whitelist refuses or that does not parse."""
+
+
+@dataclass(frozen=True)
+class Program:
+    """A compiled expression: postfix ``ops`` with their ``args`` (a constant or a variable index)."""
+
+    source: str
+    ops: np.ndarray
+    args: np.ndarray
+    uses: frozenset = field(default_factory=frozenset)
+
+    @property
+    def is_constant(self) -> bool:
+        return not self.uses
+
+    def __call__(self, variables) -> float:
+        stack = np.empty(MAX_STACK)
+        return evaluate_program(self.ops, self.args, 0, self.ops.size,
+                                np.asarray(variables, dtype=np.float64), stack)
+
+
+def _allowed_text(variables) -> str:
+    return (f"names {', '.join(variables)}, constants {', '.join(CONSTANTS)}, numbers, + - * / **, "
+            f"and functions {', '.join(FUNCTIONS)}")
+
+
+def compile_expression(source, variables: dict[str, int], indexed: dict[str, tuple[int, int]] | None = None) -> Program:
+    """Check ``source`` against the whitelist and compile it.
+
+    Parameters
+    ----------
+    source : str or number
+        The expression; a number compiles to a constant.
+    variables : dict
+        Allowed names and their index in the variables vector the loop passes in (e.g.
+        ``{"t": 0, "x11": 1, ...}``).
+    indexed : dict, optional
+        Names allowed with a literal integer subscript, ``name -> (first index, length)``, e.g.
+        ``{"x": (1, 4)}`` lets ``x[0]`` mean variable 1.
+
+    Raises
+    ------
+    ExpressionError
+        Naming the refused construct and what is allowed.
+    """
+    indexed = indexed or {}
+    if isinstance(source, bool):
+        raise ExpressionError(f"expected a number or an expression string, got {source!r}")
+    if isinstance(source, (int, float)):
+        if not math.isfinite(source):
+            raise ExpressionError(f"{source!r} is not a finite number")
+        return Program(str(source), np.array([CONST], np.int64), np.array([float(source)]))
+    if not isinstance(source, str):
+        raise ExpressionError(f"expected a number or an expression string, got {type(source).__name__}")
+    try:
+        tree = ast.parse(source.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ExpressionError(f"expression {source!r} does not parse: {exc.msg}") from None
+    ops: list[int] = []
+    args: list[float] = []
+    uses: set[str] = set()
+    allowed = _allowed_text(list(variables) + [f"{k}[i]" for k in indexed])
+
+    def refuse(what: str):
+        raise ExpressionError(f"expression {source!r} refused: {what} is not allowed; allowed: {allowed}")
+
+    def emit(node, depth):
+        if depth > MAX_STACK // 2:
+            refuse("nesting this deep")
+        if isinstance(node, ast.Constant):
+            if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+                refuse(f"the literal {node.value!r}")
+            ops.append(CONST)
+            args.append(float(node.value))
+        elif isinstance(node, ast.Name):
+            if node.id in variables:
+                ops.append(VAR)
+                args.append(float(variables[node.id]))
+                uses.add(node.id)
+            elif node.id in CONSTANTS:
+                ops.append(CONST)
+                args.append(CONSTANTS[node.id])
+            else:
+                refuse(f"the name {node.id!r}")
+        elif isinstance(node, ast.Subscript):
+            base = node.value
+            index = node.slice
+            if not (isinstance(base, ast.Name) and base.id in indexed):
+                refuse("subscripting anything but " + (", ".join(indexed) or "nothing"))
+            if not (isinstance(index, ast.Constant) and type(index.value) is int):
+                refuse(f"the subscript of {base.id!r} (only a literal integer index)")
+            first, length = indexed[base.id]
+            if not 0 <= index.value < length:
+                refuse(f"the index {base.id}[{index.value}] (valid: 0 to {length - 1})")
+            ops.append(VAR)
+            args.append(float(first + index.value))
+            uses.add(f"{base.id}[{index.value}]")
+        elif isinstance(node, ast.BinOp):
+            op = _BINOPS.get(type(node.op))
+            if op is None:
+                hint = " (use ** for powers)" if isinstance(node.op, ast.BitXor) else ""
+                refuse(f"the operator {type(node.op).__name__}{hint}")
+            emit(node.left, depth + 1)
+            emit(node.right, depth + 1)
+            ops.append(op)
+            args.append(0.0)
+        elif isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.UAdd):
+                emit(node.operand, depth + 1)
+            elif isinstance(node.op, ast.USub):
+                emit(node.operand, depth + 1)
+                ops.append(NEG)
+                args.append(0.0)
+            else:
+                refuse(f"the operator {type(node.op).__name__}")
+        elif isinstance(node, ast.Call):
+            if not isinstance(node.func, ast.Name):
+                refuse("calling anything but a plain function name (attribute access)")
+            name = node.func.id
+            if name not in FUNCTIONS:
+                refuse(f"a call of {name!r}")
+            if node.keywords:
+                refuse(f"keyword arguments in {name}()")
+            code = FUNCTIONS[name]
+            arity = 1 if code < BINARY_BASE else 2
+            if len(node.args) != arity or any(isinstance(a, ast.Starred) for a in node.args):
+                refuse(f"{name}() with {len(node.args)} arguments (it takes {arity})")
+            for a in node.args:
+                emit(a, depth + 1)
+            ops.append(code)
+            args.append(0.0)
+        else:
+            refuse(f"the construct {type(node).__name__}")
+
+    emit(tree.body, 0)
+    program = Program(source, np.asarray(ops, np.int64), np.asarray(args, np.float64), frozenset(uses))
+    if program.is_constant:  # fold: a constant expression runs as one op
+        value = program(np.zeros(1))
+        if not math.isfinite(value):
+            raise ExpressionError(f"expression {source!r} evaluates to {value}, not a finite number")
+        program = Program(source, np.array([CONST], np.int64), np.array([value]))
+    return program
+
+
+@numba.njit(cache=True)
+def evaluate_program(ops, args, start, stop, variables, stack):
+    """Run the postfix program ``ops[start:stop]`` on ``variables``; returns its value."""
+    sp = 0
+    for p in range(start, stop):
+        op = ops[p]
+        if op == CONST:
+            stack[sp] = args[p]
+            sp += 1
+        elif op == VAR:
+            stack[sp] = variables[int(args[p])]
+            sp += 1
+        elif op == NEG:
+            stack[sp - 1] = -stack[sp - 1]
+        elif op < UNARY_BASE or op >= BINARY_BASE:
+            b = stack[sp - 1]
+            a = stack[sp - 2]
+            sp -= 1
+            if op == ADD:
+                r = a + b
+            elif op == SUB:
+                r = a - b
+            elif op == MUL:
+                r = a * b
+            elif op == DIV:
+                r = a / b
+            elif op == POW:
+                r = a ** b
+            elif op == BINARY_BASE:
+                r = math.atan2(a, b)
+            elif op == BINARY_BASE + 1:
+                r = min(a, b)
+            elif op == BINARY_BASE + 2:
+                r = max(a, b)
+            else:
+                r = math.hypot(a, b)
+            stack[sp - 1] = r
+        else:
+            a = stack[sp - 1]
+            f = op - UNARY_BASE
+            if f == 0:
+                r = math.sin(a)
+            elif f == 1:
+                r = math.cos(a)
+            elif f == 2:
+                r = math.tan(a)
+            elif f == 3:
+                r = math.asin(a)
+            elif f == 4:
+                r = math.acos(a)
+            elif f == 5:
+                r = math.atan(a)
+            elif f == 6:
+                r = math.sinh(a)
+            elif f == 7:
+                r = math.cosh(a)
+            elif f == 8:
+                r = math.tanh(a)
+            elif f == 9:
+                r = math.exp(a)
+            elif f == 10:
+                r = math.log(a)
+            elif f == 11:
+                r = math.log10(a)
+            elif f == 12:
+                r = math.sqrt(a)
+            elif f == 13:
+                r = abs(a)
+            elif f == 14:
+                r = 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+            elif f == 15:
+                r = math.floor(a)
+            elif f == 16:
+                r = math.ceil(a)
+            else:
+                r = 1.0 if a >= 0.0 else 0.0
+            stack[sp - 1] = r
+    return stack[0]
+
+
+class ProgramTable:
+    """Many programs concatenated into the flat arrays the kernel takes."""
+
+    def __init__(self):
+        self.ops: list[np.ndarray] = []
+        self.args: list[np.ndarray] = []
+        self.bounds = [0]
+
+    def add(self, program: Program) -> int:
+        self.ops.append(program.ops)
+        self.args.append(program.args)
+        self.bounds.append(self.bounds[-1] + program.ops.size)
+        return len(self.bounds) - 2
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ops = np.concatenate(self.ops) if self.ops else np.zeros(0, np.int64)
+        args = np.concatenate(self.args) if self.args else np.zeros(0)
+        return ops.astype(np.int64), args.astype(np.float64), np.asarray(self.bounds, np.int64)

@@ -1,0 +1,35 @@
+"""Plants in the paper's form (1): the built-in ones and a registry for users' own."""
+
+from .base import PLANT_FUNCTION_TYPE, PLANT_SIGNATURE, Plant, plant_dynamics
+from .single_pendulum import SINGLE_PENDULUM
+from .two_pendulums import TWO_PENDULUMS
+
+_REGISTRY: dict[str, Plant] = {}
+
+
+def register_plant(plant: Plant, *, replace: bool = False) -> Plant:
+    """Make ``plant`` available to scenarios as ``plant.name = "<plant.name>"``."""
+    if plant.name in _REGISTRY and not replace and _REGISTRY[plant.name] is not plant:
+        raise ValueError(f"a plant named {plant.name!r} is already registered (pass replace=True)")
+    _REGISTRY[plant.name] = plant
+    return plant
+
+
+def get_plant(name: str) -> Plant:
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown plant {name!r}; known plants: {', '.join(sorted(_REGISTRY))}") from None
+
+
+def plant_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+register_plant(TWO_PENDULUMS)
+register_plant(SINGLE_PENDULUM)
+
+__all__ = [
+    "PLANT_FUNCTION_TYPE", "PLANT_SIGNATURE", "Plant", "plant_dynamics", "register_plant",
+    "get_plant", "plant_names", "TWO_PENDULUMS", "SINGLE_PENDULUM",
+]

@@ -1,0 +1,149 @@
+"""What a plant is, in the paper's form (1).
+
+A plant is ``q`` subsystems; subsystem ``i`` is a chain of ``n_i`` integrators
+
+    x_i1' = x_i2, ..., x_i(n_i)' = f_i(x, u_i) + d_i(t),   y_i = x_i1      (1)
+
+so all a user has to write is the highest derivative ``f_i`` of every subsystem. The engine adds
+the integrator chain, the disturbance ``d_i`` and the actuator faults (it hands ``f`` the applied,
+faulty input ``u^f``).
+
+The dynamics are a Numba C callback with the fixed signature ``PLANT_SIGNATURE``::
+
+    @plant_dynamics
+    def f(t, x, u, params, out):
+        out[0] = ...   # f_1(x, u_1)
+        out[1] = ...   # f_2(x, u_2)
+
+``out`` is written in place rather than returned, so the compiled loop allocates nothing per
+step. Because the callback has a fixed signature, one compiled, disk-cached kernel serves every
+plant: the kernel calls the plant through a function pointer and is not recompiled per plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numba
+import numpy as np
+from numba import types
+
+#: ``f(t, x, u, params, out) -> None``: time, state (n,), applied input (q,), parameters, and
+#: the q highest derivatives ``f_i(x, u_i)`` written into ``out``.
+PLANT_SIGNATURE = types.void(
+    types.float64,
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[::1],
+)
+PLANT_FUNCTION_TYPE = types.FunctionType(PLANT_SIGNATURE)
+
+
+def plant_dynamics(function: Callable | None = None, *, cache: bool = True):
+    """Compile ``f(t, x, u, params, out)`` for the engine (a Numba ``cfunc`` of ``PLANT_SIGNATURE``).
+
+    Parameters
+    ----------
+    function : callable
+        Numba-compilable Python function writing ``f_i(x, u_i)`` for every subsystem into ``out``.
+    cache : bool
+        Cache the machine code on disk next to the defining module (default True). Turn off for
+        functions defined interactively, whose source file Numba cannot cache beside.
+    """
+
+    def wrap(fn):
+        return numba.cfunc(PLANT_SIGNATURE, cache=cache)(fn)
+
+    return wrap if function is None else wrap(function)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A MIMO nonaffine plant in the form (1).
+
+    Parameters
+    ----------
+    name : str
+        Name used in scenario files (``plant.name``).
+    orders : tuple of int
+        ``n_i`` of every subsystem; the state has ``sum(orders)`` entries.
+    dynamics : numba cfunc
+        ``f(t, x, u, params, out)`` from :func:`plant_dynamics`.
+    defaults : dict
+        Default parameters, ``name -> float`` (or ``name -> str`` for a choice, see ``choices``).
+    choices : dict
+        For string-valued parameters, ``name -> tuple of allowed strings``; the kernel receives
+        the index of the chosen string.
+    state_names, input_names : tuple of str
+        Default ``x11, x12, ..., x21, ...`` and ``u1, ..., uq``.
+    units : dict
+        Units of the states and inputs, for plots and tables.
+    description : str
+        One line for ``fuzzyftc presets`` and the report.
+    x0 : tuple of float
+        A sensible default initial state.
+    """
+
+    name: str
+    orders: tuple[int, ...]
+    dynamics: Any
+    defaults: dict[str, float | str] = field(default_factory=dict)
+    choices: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    units: dict[str, str] = field(default_factory=dict)
+    description: str = ""
+    x0: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        if not self.orders or any(int(n) < 1 for n in self.orders):
+            raise ValueError(f"plant {self.name!r}: orders must be positive integers, got {self.orders}")
+        n = sum(self.orders)
+        if not self.state_names:
+            names = tuple(f"x{i + 1}{j + 1}" for i, ni in enumerate(self.orders) for j in range(ni))
+            object.__setattr__(self, "state_names", names)
+        if not self.input_names:
+            object.__setattr__(self, "input_names", tuple(f"u{i + 1}" for i in range(self.q)))
+        if len(self.state_names) != n:
+            raise ValueError(f"plant {self.name!r}: {len(self.state_names)} state names for {n} states")
+        if len(self.input_names) != self.q:
+            raise ValueError(f"plant {self.name!r}: {len(self.input_names)} input names for {self.q} inputs")
+        if not self.x0:
+            object.__setattr__(self, "x0", (0.0,) * n)
+        for key, allowed in self.choices.items():
+            if self.defaults.get(key) not in allowed:
+                raise ValueError(f"plant {self.name!r}: default of {key!r} must be one of {allowed}")
+
+    @property
+    def q(self) -> int:
+        """Number of subsystems (inputs and outputs)."""
+        return len(self.orders)
+
+    @property
+    def n_states(self) -> int:
+        return int(sum(self.orders))
+
+    @property
+    def offsets(self) -> tuple[int, ...]:
+        """Index of ``x_i1`` (the output ``y_i``) in the state vector, per subsystem."""
+        return tuple(int(v) for v in np.concatenate([[0], np.cumsum(self.orders)[:-1]]))
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(f"y{i + 1}" for i in range(self.q))
+
+    def pack_params(self, params: dict[str, float | str]) -> np.ndarray:
+        """Parameters in the order of ``defaults``, string choices replaced by their index.
+
+        ``params`` must already be validated (see :mod:`fuzzyftc.scenarios`).
+        """
+        merged = {**self.defaults, **params}
+        values = []
+        for key in self.defaults:
+            value = merged[key]
+            if key in self.choices:
+                value = self.choices[key].index(value)
+            values.append(float(value))
+        return np.asarray(values, dtype=np.float64)

@@ -1,0 +1,126 @@
+"""The result of one simulation: logs at every sample, tables, metrics and plots."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..references import reference_values
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
+    from ..plants import Plant
+    from ..scenarios.model import Scenario
+
+#: Logged signals, in the kernel's order: true state, measured state, commanded input ``u``,
+#: applied (faulty) input ``u^f``, filtered control ``u_f``, sliding variable ``s = e^T P B``,
+#: ``eps_hat``, ``sigma`` and the norm of ``theta``, per sample.
+LOG_FIELDS = ("x", "z", "u", "ua", "uf", "s", "eps_hat", "sigma", "theta_norm")
+
+
+@dataclass
+class SimulationResult:
+    """Logs of one closed-loop run at the samples ``t_k = k dt``.
+
+    Attributes
+    ----------
+    t : (K,) array
+        Sample times (s).
+    x, z : (K, n) arrays
+        True and measured state.
+    yd : (K, q) array
+        Reference outputs ``y_d(t)``.
+    u, ua, uf : (K, q) arrays
+        Commanded input (14), applied faulty input ``u^f`` (Table 1) and filtered control.
+    s, eps_hat, sigma, theta_norm : (K, q) arrays
+        Sliding variable and adaptive states (16)-(18).
+    disturbance : (K, q) array
+        The process disturbance ``d_i`` applied over each sample period.
+    diverged_at : float or None
+        Time of divergence (a non-finite value or a state beyond ``sim.divergence_bound``).
+    """
+
+    scenario: "Scenario"
+    plant: "Plant"
+    t: np.ndarray
+    x: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    ua: np.ndarray
+    uf: np.ndarray
+    s: np.ndarray
+    eps_hat: np.ndarray
+    sigma: np.ndarray
+    theta_norm: np.ndarray
+    yd: np.ndarray
+    disturbance: np.ndarray
+    reference_signals: np.ndarray
+    diverged_at: float | None = None
+    _metrics: dict | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_logs(cls, compiled, logs, n_valid: int) -> "SimulationResult":
+        steps = compiled.steps
+        dt = compiled.scenario.sim.dt
+        t = np.arange(n_valid) * dt
+        data = {name: np.ascontiguousarray(arr[:n_valid]) for name, arr in zip(LOG_FIELDS, logs)}
+        diverged_at = None if n_valid == steps + 1 else float(n_valid * dt)
+        return cls(
+            scenario=compiled.scenario, plant=compiled.plant, t=t,
+            yd=reference_values(compiled.reference, t), disturbance=compiled.disturbance[:n_valid].copy(),
+            reference_signals=compiled.reference, diverged_at=diverged_at, **data,
+        )
+
+    @property
+    def diverged(self) -> bool:
+        return self.diverged_at is not None
+
+    @property
+    def y(self) -> np.ndarray:
+        """Outputs ``y_i = x_i1`` (true)."""
+        return self.x[:, list(self.plant.offsets)]
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking errors ``e_i = y_di - y_i`` (5), from the true outputs."""
+        return self.yd - self.y
+
+    def reference(self, order: int = 0) -> np.ndarray:
+        """``order``-th derivative of the references at the samples."""
+        return reference_values(self.reference_signals, self.t, order)
+
+    def to_pandas(self) -> "pd.DataFrame":
+        """One row per sample: ``t``, states, ``yd``, ``u``, ``ua``, ``uf``, ``e``, adaptive states, ``d``."""
+        import pandas as pd
+
+        columns: dict[str, Any] = {"t": self.t}
+        for j, name in enumerate(self.plant.state_names):
+            columns[name] = self.x[:, j]
+        q = self.plant.q
+        blocks = [("yd", self.yd), ("u", self.u), ("ua", self.ua), ("uf", self.uf), ("e", self.error),
+                  ("s", self.s), ("eps_hat", self.eps_hat), ("sigma", self.sigma),
+                  ("theta_norm", self.theta_norm), ("d", self.disturbance)]
+        for prefix, arr in blocks:
+            for i in range(q):
+                columns[f"{prefix}{i + 1}"] = arr[:, i]
+        if self.scenario.sensor_faults or np.any(np.asarray(self.scenario.measurement_noise.variance) > 0):
+            for j, name in enumerate(self.plant.state_names):
+                columns[f"{name}_measured"] = self.z[:, j]
+        return pd.DataFrame(columns)
+
+    def metrics(self) -> dict:
+        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
+        if self._metrics is None:
+            from ..metrics import compute_metrics
+
+            self._metrics = compute_metrics(self)
+        return self._metrics
+
+    def plot(self, path=None, **kwargs):
+        """The eight panels of the paper's Figs. 3-5 (see :func:`fuzzyftc.plotting.plot_result`)."""
+        from ..plotting import plot_result
+
+        return plot_result(self, path=path, **kwargs)
