@@ -168,7 +168,8 @@ def _plant_and_filter(t, k, Zs, plant_f, plant_params, orders, offsets, ua, u, d
         dZ[base + nf - 1] = acc
 
 
-@numba.njit(cache=True)
+# nogil: independent runs can share a process's threads (see fuzzyftc.studies.run_many)
+@numba.njit(cache=True, nogil=True)
 def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains, fuzzy,
                 filter_den, actuator, programs, sensor, disturbance, measurement_noise,
                 Z0, theta_offsets, sim, logs):
