@@ -7,6 +7,7 @@ is 0/0, the basis must stay finite, non-negative and sum to 1 (SPEC 5).
 """
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -70,7 +71,7 @@ def test_evaluate_matches_eq10(name):
     centers, widths = LAYOUTS[name]
     basis = FuzzyBasis(centers, widths)
     assert basis.n_rules == int(np.prod([len(c) for c in centers]))
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
     lo = np.array([min(c) - 1.0 for c in centers])
     hi = np.array([max(c) + 1.0 for c in centers])
     for _ in range(50):

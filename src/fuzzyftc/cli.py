@@ -14,6 +14,7 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from .scenarios import ScenarioError, dump_scenario, load_scenario, preset_names
 
@@ -32,7 +33,7 @@ PlantModuleOption = Annotated[Optional[list[str]], typer.Option(
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT):
-    errors.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
 
 

@@ -426,8 +426,8 @@ def _sets(ckey, wkey, centers, widths, n_inputs):
     if len(wrows) != n_inputs or any(len(w) != len(r) for w, r in zip(wrows, rows)):
         raise ValueError(f"{wkey} = {widths!r}: give one width, one per set, or one list per input "
                          f"matching {ckey}")
-    try:
-        wrows = [[_positive(_real(v)) for v in row] for row in wrows]
-    except (ValueError, TypeError) as exc:
-        raise ValueError(f"{wkey}: fuzzy set widths must be finite numbers > 0; {exc}") from None
-    return rows, wrows
+    for row in wrows:
+        for v in row:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{wkey}: fuzzy set widths must be finite numbers > 0, got {v!r}")
+    return rows, [[float(v) for v in row] for row in wrows]
