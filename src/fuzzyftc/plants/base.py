@@ -49,12 +49,17 @@ def plant_dynamics(function: Callable | None = None, *, cache: bool = True):
     function : callable
         Numba-compilable Python function writing ``f_i(x, u_i)`` for every subsystem into ``out``.
     cache : bool
-        Cache the machine code on disk next to the defining module (default True). Turn off for
-        functions defined interactively, whose source file Numba cannot cache beside.
+        Cache the machine code on disk next to the defining module (default True). A function
+        defined interactively (no source file to cache beside) is compiled without a cache.
     """
 
     def wrap(fn):
-        return numba.cfunc(PLANT_SIGNATURE, cache=cache)(fn)
+        if cache:
+            try:
+                return numba.cfunc(PLANT_SIGNATURE, cache=True)(fn)
+            except RuntimeError:  # "no locator available": defined in a REPL or with python -c
+                pass
+        return numba.cfunc(PLANT_SIGNATURE)(fn)
 
     return wrap if function is None else wrap(function)
 

@@ -9,7 +9,7 @@ reruns to the identical result. Code past this point trusts it.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
@@ -132,12 +132,14 @@ class ControllerConfig(Section):
     """``[controller]``: DAFFTTC gains (Table 3; A2, A3).
 
     ``K = [k_n, ..., k_1]``: the last row of the error-dynamics matrix ``A`` (26) is ``-K``
-    (for n = 2, ``[k2, k1]``); a list of lists gives one per subsystem. ``Q`` is a number ``q``
+    (for n = 2, ``[k2, k1]``); a list of lists gives one per subsystem. By default every
+    subsystem gets the poles the A2 study chose for the paper presets, an n-fold pole at
+    ``-DEFAULT_POLE``: the coefficients of ``(s + 0.75)^n``. ``Q`` is a number ``q``
     meaning ``q I``, a matrix, or a list of either, one per subsystem.
     """
 
-    K: list[Any] = Field(default_factory=lambda: [1.0, 2.0])
-    Q: Any = 1.0
+    K: list[Any] | None = None
+    Q: Any = 10.0
     gamma: Positive = 2.0
     eta: Positive = 1.5
     delta0: Positive = 1.5
@@ -146,6 +148,8 @@ class ControllerConfig(Section):
     theta0: Real = 0.0
     robust_term: Literal[ROBUST_TERMS] = "sign"
     boundary_width: Positive = 0.05
+
+    DEFAULT_POLE: ClassVar[float] = 0.75
 
     def per_subsystem(self, q: int) -> tuple[list, list]:
         """``(K_i, Q_i)`` of every subsystem, from the shorthand forms above."""
@@ -360,6 +364,9 @@ class Scenario(Section):
 
     def _check_controller(self, plant):
         c = self.controller
+        if c.K is None:
+            Ks = [np.poly(np.full(n, -c.DEFAULT_POLE))[:0:-1].tolist() for n in plant.orders]
+            c.K = Ks[0] if len({*plant.orders}) == 1 else Ks
         Ks, Qs = c.per_subsystem(plant.q)
         if len(Ks) != plant.q:
             raise ValueError(f"controller.K: {len(Ks)} rows for {plant.q} subsystems")
