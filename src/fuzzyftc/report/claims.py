@@ -80,13 +80,63 @@ def _recovery(claimed):
     return evaluate
 
 
+def ideal_command(result) -> np.ndarray | None:
+    """The command that tracks ``y_d`` exactly: inverse dynamics along the reference, through the faults.
+
+    With ``x = x_d`` (the reference and its derivatives), ``f_i`` affine in ``u_i`` and the
+    disturbance left out, exact tracking needs ``f_i(x_d, u^f) = y_di^(n)``, so
+    ``u^f_i = (y_di^(n) - f_i(x_d, 0)) / b_i`` with ``b_i = f_i(x_d, 1) - f_i(x_d, 0)``, and the
+    commanded ``u_i = (u^f_i - ubar_i) / rho_i`` (Table 1). A lower bound on the torque any
+    controller must command to track; ``None`` if the plant is not affine in ``u`` or a fault
+    depends on ``u``.
+    """
+    from ..simulation.engine import _actuator_faults
+
+    plant = result.plant
+    faults = _actuator_faults(result.scenario, plant)
+    if any(f.stuck or any(p is not None and any(n.startswith("u") for n in p.uses) for p in (f.rho, f.ubar))
+           for f in faults):
+        return None
+    params = plant.pack_params(result.scenario.plant.params)
+    derivs = [result.reference(k) for k in range(max(plant.orders) + 1)]
+    q, n = plant.q, plant.n_states
+    out = np.empty((result.t.size, q))
+    f0, f1, f2 = np.zeros(q), np.zeros(q), np.zeros(q)
+    for k, tk in enumerate(result.t):
+        x = np.array([derivs[j][k, i] for i, ni in enumerate(plant.orders) for j in range(ni)])
+        plant.dynamics(tk, x, np.zeros(q), params, f0)
+        plant.dynamics(tk, x, np.ones(q), params, f1)
+        plant.dynamics(tk, x, np.full(q, 2.0), params, f2)
+        if not np.allclose(f2 - f1, f1 - f0, rtol=1e-9, atol=1e-9):
+            return None
+        applied = np.array([derivs[ni][k, i] for i, ni in enumerate(plant.orders)]) - f0
+        applied /= f1 - f0
+        rho, ubar = np.ones(q), np.zeros(q)
+        variables = np.concatenate([[tk], x, np.zeros(q)])
+        for f in faults:
+            if not f.start <= tk < f.end:
+                continue
+            targets = range(q) if f.target < 0 else [f.target]
+            for i in targets:
+                rho[i] *= f.rho(variables) if f.rho is not None else 1.0
+                ubar[i] += f.ubar(variables) if f.ubar is not None else 0.0
+        out[k] = (applied - ubar) / rho
+    return out
+
+
 def _torque_within(limit, start=None, end=math.inf):
     def evaluate(result):
         t0 = result.scenario.metrics.fault_time if start is None else start
         mask = window(result.t, t0, end)
         value = _worst([peak(result.u[mask, i]) for i in range(result.plant.q)])
         applied = _worst([peak(result.ua[mask, i]) for i in range(result.plant.q)])
-        return value, value <= limit, f"max |u_i| over [{t0:g} s, {end:g} s]; applied |u^f| max {applied:.3g}"
+        detail = f"max |u_i| over [{t0:g} s, {end:g} s]; applied |u^f| max {applied:.3g}"
+        ideal = ideal_command(result)
+        if ideal is not None:
+            need = _worst([peak(ideal[mask, i]) for i in range(result.plant.q)])
+            detail += (f"; exact tracking of y_d needs |u| up to {need:.3g} N·m over this window "
+                       "(inverse dynamics of eq. (38) through the faults, no disturbance)")
+        return value, value <= limit, detail
     return evaluate
 
 

@@ -126,15 +126,23 @@ def _discussion(summary) -> str:
                  f"{ABOUT:g}&nbsp;X; within X: at most X).")
     parts = []
     for n in cases:
-        smooth = {v["robust_term"]: v for v in variants if v["case"] == n}
-        parts.append(f"{escape(n)}: sign {chat[n]:.3g}, sat {_fmt(smooth['sat']['chattering'], 3)}, "
-                     f"tanh {_fmt(smooth['tanh']['chattering'], 3)} N·m/s")
+        alts = ", ".join(f"{escape(v['robust_term'])} {_fmt(v['chattering'], 3)}" for v in variants if v["case"] == n)
+        parts.append(f"{escape(n)}: sign {chat[n]:.3g}, {alts} N·m/s")
     lines.append("The faithful robust term <code>sign(s) eps_hat</code> of eq. (15) switches between "
                  "&plusmn;eps_hat whenever s changes sign within a step of dt = 0.01 s, and eps_hat only grows (17): "
                  "the commanded torque chatters. Chattering (total variation of u per second, worst input) — "
-                 + "; ".join(parts) + ". The boundary-layer laws (<code>controller.robust_term = \"sat\"</code> or "
-                 "<code>\"tanh\"</code>, width <code>controller.boundary_width</code>) are offered as options; the "
-                 "paper presets keep <code>sign</code>.")
+                 + "; ".join(parts) + ". A boundary layer only helps once it is wide enough for the gain "
+                 "eps_hat / width to stay small against 1/dt: a width of 0.05 still chatters. The smooth laws "
+                 "(<code>controller.robust_term = \"sat\"</code> or <code>\"tanh\"</code>, width "
+                 "<code>controller.boundary_width</code>, default 2) are offered as options; the paper presets keep "
+                 "<code>sign</code>.")
+    ideal = summary.get("ideal_torque") or {}
+    if ideal:
+        need = "; ".join(f"{escape(n)}: {v:.3g} N·m" for n, v in ideal.items())
+        lines.append("The torque claims cannot hold for a controller that tracks closely on eq. (38) with Table 4 values: tracking "
+                     "y_d = sin t exactly, with no disturbance, needs a commanded torque of up to " + need +
+                     " (inverse dynamics along the reference, through the faults of Tables 5-6; the drift 0.7 t alone "
+                     "asks for 14 N·m at t = 20 s). The paper's 3 N·m and 5 N·m are below these bounds.")
     lines.append("eps_hat grows monotonically by eq. (17) (eta |s| is never negative) and nothing in the law lets it "
                  "decrease, so with persistent disturbance and faults the switching amplitude keeps growing over the "
                  "run; see eps_hat(T) in the metrics table.")

@@ -13,10 +13,15 @@ from ..metrics import to_json_ready
 from ..outputs import write_run
 from ..scenarios import load_scenario
 from ..studies import PAPER_CASES, gain_sweep, run_many
-from .claims import evaluate_claims
+from .claims import evaluate_claims, ideal_command
 from .register import REGISTER
 
-ROBUST_VARIANTS = (("sat", {"controller.robust_term": "sat"}), ("tanh", {"controller.robust_term": "tanh"}))
+ROBUST_VARIANTS = (
+    ("sat, width 2", {"controller.robust_term": "sat", "controller.boundary_width": 2.0}),
+    ("tanh, width 2", {"controller.robust_term": "tanh", "controller.boundary_width": 2.0}),
+    ("tanh, width 0.5", {"controller.robust_term": "tanh", "controller.boundary_width": 0.5}),
+    ("tanh, width 0.05", {"controller.robust_term": "tanh", "controller.boundary_width": 0.05}),
+)
 
 
 def _summary(result) -> dict:
@@ -76,6 +81,11 @@ def reproduce(out_dir, console: Console | None = None, sweep: bool = True) -> Pa
     alternative_rows = [{"id": amb_id, "label": alt.label, "case": alt.case, **_summary(r)}
                         for (amb_id, alt, _), r in zip(alternatives, extra[len(variants):])]
     claims = evaluate_claims(results)
+    ideal = {}
+    for name, result in results.items():
+        u_ideal = ideal_command(result)
+        if u_ideal is not None:
+            ideal[name] = float(abs(u_ideal).max())
     sweep_dict = None
     if sweep_result is not None:
         sweep_dict = sweep_result.to_dict()
@@ -85,6 +95,7 @@ def reproduce(out_dir, console: Console | None = None, sweep: bool = True) -> Pa
     summary = {
         "cases": {name: r.metrics() for name, r in results.items()},
         "claims": claims,
+        "ideal_torque": ideal,
         "robust_variants": variant_rows,
         "alternatives": alternative_rows,
         "sweep": sweep_dict,

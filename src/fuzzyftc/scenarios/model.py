@@ -147,7 +147,7 @@ class ControllerConfig(Section):
     sigma0: Real = 1.5
     theta0: Real = 0.0
     robust_term: Literal[ROBUST_TERMS] = "sign"
-    boundary_width: Positive = 0.05
+    boundary_width: Positive = 2.0  # see docs/reproduction.md: 0.05 still chatters at dt = 0.01
 
     DEFAULT_POLE: ClassVar[float] = 0.75
 
