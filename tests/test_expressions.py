@@ -116,7 +116,7 @@ REFUSED = {
     "__import__('os')": "'__import__'",
     "os.system('x')": "attribute",
     "x11.real": "Attribute",
-    "(lambda: 1)()": "plain function name",
+    "(lambda: 1)()": "calling a Lambda",
     "lambda: 1": "Lambda",
     "[i for i in range(3)]": "ListComp",
     "open('f')": "'open'",

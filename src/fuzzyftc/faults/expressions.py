@@ -151,8 +151,10 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
             else:
                 refuse(f"the operator {type(node.op).__name__}")
         elif isinstance(node, ast.Call):
+            if isinstance(node.func, ast.Attribute):
+                refuse(f"attribute access ({ast.unparse(node.func)})")
             if not isinstance(node.func, ast.Name):
-                refuse("calling anything but a plain function name (attribute access)")
+                refuse(f"calling a {type(node.func).__name__} (only named functions can be called)")
             name = node.func.id
             if name not in FUNCTIONS:
                 refuse(f"a call of {name!r}")
@@ -179,7 +181,8 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
     return program
 
 
-@numba.njit(cache=True)
+# error_model="numpy": 1/0 gives inf (caught by the engine as a divergence), not an exception
+@numba.njit(cache=True, error_model="numpy")
 def evaluate_program(ops, args, start, stop, variables, stack):
     """Run the postfix program ``ops[start:stop]`` on ``variables``; returns its value."""
     sp = 0

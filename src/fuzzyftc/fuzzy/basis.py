@@ -27,10 +27,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-# Inputs are clipped to this magnitude before the exponents are formed, so that
-# ((z - c) / s)^2 cannot overflow to inf - inf. Far outside the universe the basis is already
-# the one-hot limit of the nearest set, so clipping changes nothing but the arithmetic.
-INPUT_CLIP = 1e100
+# Inputs are clipped to the universe widened by this many times its span (centre range plus the
+# largest width) before the exponents are formed. So far out the basis is already the one-hot
+# limit of the dominant set; clipping keeps |z - c| small enough that distances to different
+# centres stay distinguishable in floating point (at |z| ~ 1e17 they would all round to |z|).
+CLIP_SPANS = 1e6
 
 
 @numba.njit(cache=True)
@@ -56,8 +57,15 @@ def normalized_memberships(z, centers, widths, n_sets, out):
         Written: row ``j`` sums to 1 over its first ``n_sets[j]`` entries.
     """
     for j in range(z.shape[0]):
-        zj = min(max(z[j], -INPUT_CLIP), INPUT_CLIP)
         m = n_sets[j]
+        lo = hi = centers[j, 0]
+        widest = widths[j, 0]
+        for l in range(1, m):
+            lo = min(lo, centers[j, l])
+            hi = max(hi, centers[j, l])
+            widest = max(widest, widths[j, l])
+        span = CLIP_SPANS * (hi - lo + widest)
+        zj = min(max(z[j], lo - span), hi + span)
         d_min = math.inf
         for l in range(m):
             d = abs((zj - centers[j, l]) / widths[j, l])

@@ -301,7 +301,10 @@ class Scenario(Section):
             raise ValueError(f"plant.x0 has {len(self.plant.x0)} entries; {plant.name} has "
                              f"{plant.n_states} states ({', '.join(plant.state_names)})")
         for j, v in enumerate(self.plant.x0):
-            _compile(f"plant.x0[{j}]", v, constants_only)
+            value = _compile(f"plant.x0[{j}]", v, constants_only)(np.zeros(1))
+            if not abs(value) <= self.sim.divergence_bound:
+                raise ValueError(f"plant.x0[{j}] = {v!r} = {value:g}: beyond sim.divergence_bound = "
+                                 f"{self.sim.divergence_bound:g}")
         for key in ("kind", "amplitude", "frequency", "phase", "offset"):
             _per_item(f"reference.{key}", getattr(self.reference, key), plant.q, "outputs")
         self._check_fuzzy(plant)

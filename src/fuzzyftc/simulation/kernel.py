@@ -41,13 +41,18 @@ GAMMA, ETA, DELTA0, ROBUST_KIND, BOUNDARY_WIDTH = range(5)
 
 
 @numba.njit(cache=True)
-def _measure(t, k, x, sensor, measurement_noise, sensor_latch, latch_now, z):
-    """Measured state ``z``: the true state plus noise, then the active sensor faults (A6, A10)."""
+def _measure(t, t_step, k, x, sensor, measurement_noise, sensor_latch, latch_now, z):
+    """Measured state ``z``: the true state plus noise, then the active sensor faults (A6, A10).
+
+    A fault is active over a whole step when the step's start ``t_step = t_k`` is in its window, so
+    that no RK4 stage of the step before the onset sees it (a fault starts at the first sample
+    ``t_k >= start``, like the latching of ``stuck`` faults); ``t`` is the stage time.
+    """
     target, kind, start, end, value, unit_noise = sensor
     for j in range(z.shape[0]):
         z[j] = x[j] + measurement_noise[k, j]
     for f in range(target.shape[0]):
-        if not (start[f] <= t < end[f]):
+        if not (start[f] <= t_step < end[f]):
             continue
         j = target[f]
         if kind[f] == BIAS:
@@ -102,9 +107,13 @@ def _control_law(t, z, Zs, orders, offsets, reference, p_last, gains, fuzzy, fil
 
 
 @numba.njit(cache=True)
-def _apply_actuator_faults(t, x, u, actuator, programs, actuator_latch, latch_now,
+def _apply_actuator_faults(t, t_step, x, u, actuator, programs, actuator_latch, latch_now,
                            variables, stack, rho, ubar, ua):
-    """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition)."""
+    """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition).
+
+    Windows are tested at the step's start ``t_step`` (see :func:`_measure`); the expressions are
+    evaluated at the stage time ``t`` and state ``x``.
+    """
     target, start, end, rho_program, ubar_program, stuck = actuator
     ops, args, bounds = programs
     n = x.shape[0]
@@ -117,7 +126,7 @@ def _apply_actuator_faults(t, x, u, actuator, programs, actuator_latch, latch_no
         rho[i] = 1.0
         ubar[i] = 0.0
     for f in range(target.shape[0]):
-        if not (start[f] <= t < end[f]):
+        if not (start[f] <= t_step < end[f]):
             continue
         rho_f = 1.0
         ubar_f = 0.0
@@ -254,11 +263,11 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
         t = k * dt
         # stage 1 at (t_k, Z_k): the sample we log, and where stuck faults latch
         dZ = stages[0]
-        _measure(t, k, Z, sensor, measurement_noise, sensor_latch, True, z)
+        _measure(t, t, k, Z, sensor, measurement_noise, sensor_latch, True, z)
         _control_law(t, z, Z, orders, offsets, reference, p_last, gains, fuzzy, filter_offset, nf,
                      theta_offsets, eps_offset, sigma_offset, fuzzy_inputs, memberships, w, error,
                      u, s, dZ)
-        _apply_actuator_faults(t, Z[:n], u, actuator, programs, actuator_latch, True,
+        _apply_actuator_faults(t, t, Z[:n], u, actuator, programs, actuator_latch, True,
                                variables, stack, rho, ubar, ua)
         _plant_and_filter(t, k, Z, plant_f, plant_params, orders, offsets, ua, u, disturbance,
                           filter_offset, filter_den, x_buffer, f_buffer, dZ)
@@ -294,11 +303,11 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
                 for r in range(size):
                     Zs[r] = Z[r] + h * previous[r]
                 dZ = stages[stage]
-                _measure(ts, k, Zs, sensor, measurement_noise, sensor_latch, False, z)
+                _measure(ts, t, k, Zs, sensor, measurement_noise, sensor_latch, False, z)
                 _control_law(ts, z, Zs, orders, offsets, reference, p_last, gains, fuzzy,
                              filter_offset, nf, theta_offsets, eps_offset, sigma_offset,
                              fuzzy_inputs, memberships, w, error, u, s, dZ)
-                _apply_actuator_faults(ts, Zs[:n], u, actuator, programs, actuator_latch, False,
+                _apply_actuator_faults(ts, t, Zs[:n], u, actuator, programs, actuator_latch, False,
                                        variables, stack, rho, ubar, ua)
                 _plant_and_filter(ts, k, Zs, plant_f, plant_params, orders, offsets, ua, u,
                                   disturbance, filter_offset, filter_den, x_buffer, f_buffer, dZ)
@@ -319,7 +328,7 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
                     for r in range(n_rk):
                         Zs[r] = Z[r] + (h * stages[stage - 1][r] if stage > 0 else 0.0)
                     dZ = stages[stage]
-                    _apply_actuator_faults(ts, Zs[:n], u_hold, actuator, programs, actuator_latch,
+                    _apply_actuator_faults(ts, t, Zs[:n], u_hold, actuator, programs, actuator_latch,
                                            False, variables, stack, rho, ubar, ua)
                     _plant_and_filter(ts, k, Zs, plant_f, plant_params, orders, offsets, ua,
                                       u_hold, disturbance, filter_offset, filter_den, x_buffer,
