@@ -92,13 +92,14 @@ def test_paper_layout_has_625_rules():
 
 
 def test_paper_layout_against_memberships_written_out():
-    """w_k = prod_j mu_j,l_j / sum over all 625 rules, computed with math.exp and itertools order."""
+    """w_k = prod_j mu_j,l_j / sum over all 625 rules, with math.exp; rule k = l1 + 5 l2 + 25 l3 + 125 l4."""
     import itertools
 
     basis = paper_basis()
     z = np.array([0.4, -1.1, 2.2, -0.05])
     mu = [[math.exp(-0.5 * ((z[j] - c) / PAPER_WIDTH) ** 2) for c in PAPER_CENTERS] for j in range(4)]
-    products = [math.prod(mu[j][l] for j, l in enumerate(idx))
+    # itertools.product varies its last element fastest; reversed, the first input is fastest
+    products = [math.prod(mu[j][l] for j, l in enumerate(reversed(idx)))
                 for idx in itertools.product(range(5), repeat=4)]
     expected = np.array(products) / math.fsum(products)
     np.testing.assert_allclose(basis.evaluate(z), expected, rtol=1e-12, atol=1e-15)
@@ -145,13 +146,13 @@ def test_mixed_far_inputs_factorise():
 
     With equal widths, the limit of mu_jl / sum_l mu_jl for z_j -> +inf is 1 on the largest
     centre (-> -inf: the smallest). So for z = [1e3, a, -1e3, b] the 625-rule basis reshaped to
-    (5, 5, 5, 5) is zero except on [4, :, 0, :], where it is the basis of (a, b) alone.
+    (5, 5, 5, 5) in Fortran order is zero except on [4, :, 0, :], where it is the basis of (a, b).
     """
     basis = paper_basis()
     a, b = 0.37, -2.1
-    w = basis.evaluate(np.array([1e3, a, -1e3, b])).reshape(5, 5, 5, 5)
+    w = basis.evaluate(np.array([1e3, a, -1e3, b])).reshape(5, 5, 5, 5, order="F")
     inner = FuzzyBasis((PAPER_CENTERS,) * 2, ((PAPER_WIDTH,) * 5,) * 2).evaluate_direct(np.array([a, b]))
-    np.testing.assert_allclose(w[4, :, 0, :].ravel(), inner, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(w[4, :, 0, :].ravel(order="F"), inner, rtol=1e-12, atol=1e-15)
     mask = np.ones_like(w, dtype=bool)
     mask[4, :, 0, :] = False
     assert np.all(w[mask] == 0.0)
@@ -187,8 +188,8 @@ def test_far_input_unequal_widths_limit_is_widest_set():
 # rule ordering
 # --------------------------------------------------------------------------------------------
 
-def test_rule_ordering_c_order_by_hand():
-    """Rule k enumerates (l1, l2) in C order, last input fastest: k = l1 * m2 + l2."""
+def test_rule_ordering_first_input_fastest_by_hand():
+    """Rule k enumerates (l1, l2) in Fortran order, first input fastest: k = l1 + m1 * l2."""
     c1, s1 = (-1.0, 1.0), (1.0, 1.0)
     c2, s2 = (0.0, 1.0, 2.0), (0.5, 0.5, 0.5)
     basis = FuzzyBasis((c1, c2), (s1, s2))
@@ -200,18 +201,18 @@ def test_rule_ordering_c_order_by_hand():
     n2 = [v / sum(m2) for v in m2]
     expected = [
         n1[0] * n2[0],  # k = 0: (set 0 of z1, set 0 of z2)
-        n1[0] * n2[1],  # k = 1: (0, 1)
-        n1[0] * n2[2],  # k = 2: (0, 2)
-        n1[1] * n2[0],  # k = 3: (1, 0)
-        n1[1] * n2[1],  # k = 4: (1, 1)
+        n1[1] * n2[0],  # k = 1: (1, 0)
+        n1[0] * n2[1],  # k = 2: (0, 1)
+        n1[1] * n2[1],  # k = 3: (1, 1)
+        n1[0] * n2[2],  # k = 4: (0, 2)
         n1[1] * n2[2],  # k = 5: (1, 2)
     ]
     w = basis.evaluate(np.array([z1, z2]))
     np.testing.assert_allclose(w, expected, rtol=1e-12, atol=0)
     # z1 = 0.5 is nearer c1 = 1 and z2 = 1.8 nearest c2 = 2: rule (1, 2) = k 5 fires most
     assert int(np.argmax(w)) == 5
-    # and the ordering is not the transposed one (first input fastest)
-    transposed = np.array(expected).reshape(2, 3).T.ravel()
+    # and the ordering is not the transposed one (last input fastest)
+    transposed = np.array(expected).reshape(3, 2).T.ravel()
     assert not np.allclose(w, transposed, rtol=1e-3)
 
 

@@ -1,124 +1,174 @@
 """Metrics of one trajectory (SPEC section 4). Each is defined once, here, with its formula.
 
-Notation: samples ``t_k = k dt``, ``k = 0 .. K-1``; tracking error ``e_i(t_k)`` (5) of output
-``i``; commanded input ``u_i(t_k)``; fault time ``T_f``; horizon ``T = t_(K-1)``.
+Notation: samples ``t_k = k dt``, ``k = 0 .. K-1``; tracking error ``e_i(t_k) = y_di - y_i`` (5) of
+output ``i`` (true output); commanded input ``u_i(t_k)``, applied input ``u^f_i(t_k)``; fault
+time ``T_f``; horizon ``T``; recovery band ``b``.
+
+Per output:
+
+- ``rmse = sqrt(mean_k e_k^2)``, and over the windows ``t < T_f`` (``rmse_before_fault``),
+  ``t >= T_f`` (``rmse_after_fault``), ``t >= 3T/4`` (``rmse_last_quarter``);
+- ``peak_after_fault = max_{t_k >= T_f} |e_k|``; ``max_abs_error = max_k |e_k|``;
+- ``recovery_time = min {tau >= 0 : |e(t_k)| < b for all t_k >= T_f + tau}`` on the samples:
+  0 if the error never leaves the band after the fault, ``inf`` if it is outside at the last
+  sample or the run did not complete;
+- ``iae = int |e| dt`` by the trapezoidal rule.
+
+Per input: ``u_peak = max |u|``, ``u_peak_after_fault``, ``ua_peak = max |u^f|``,
+``u_rms = sqrt(mean u^2)``, ``chattering = sum_k |u_(k+1) - u_k| / (t_(K-1) - t_0)`` (total
+variation per second), ``eps_hat_final``. Overall: ``bounded`` (the run completed: nothing
+non-finite and no state beyond ``sim.divergence_bound``) and ``diverged_at``.
+
+The metrics are accumulated while the compiled loop runs (:func:`accumulate`), at every sample
+whatever is kept of the trajectory, so that a batch that keeps metrics only needs memory that
+does not grow with the horizon, and a batch entry's metrics are those of the same run alone.
+:func:`finalize` turns the accumulators into the dictionary. Windows that do not exist (no
+fault) are ``None``.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
+# accumulator columns per output
+(SUM_E2, COUNT, SUM_E2_BEFORE, COUNT_BEFORE, SUM_E2_AFTER, COUNT_AFTER, SUM_E2_LAST, COUNT_LAST,
+ PEAK_AFTER, LAST_OUTSIDE, SUM_ABS, FIRST_ABS, LAST_ABS, MAX_ABS) = range(14)
+OUTPUT_FIELDS = 14
+# accumulator columns per input
+(PEAK_U, SUM_U2, PEAK_UA, VARIATION, PREVIOUS_U, PEAK_U_AFTER, EPS_HAT_LAST) = range(7)
+INPUT_FIELDS = 7
+# metric settings passed to the loop
+FAULT_TIME, BAND, LAST_QUARTER_START = range(3)
 
-def rmse(e: np.ndarray) -> float:
-    """Root mean square ``sqrt(mean_k e_k^2)``; ``nan`` for an empty window."""
-    return float(np.sqrt(np.mean(e**2))) if e.size else math.nan
+
+def new_accumulators(q: int) -> tuple[np.ndarray, np.ndarray]:
+    """Zeroed ``(outputs, inputs)`` accumulators for ``q`` subsystems."""
+    outputs = np.zeros((q, OUTPUT_FIELDS))
+    outputs[:, LAST_OUTSIDE] = -1.0
+    return outputs, np.zeros((q, INPUT_FIELDS))
 
 
-def iae(t: np.ndarray, e: np.ndarray) -> float:
-    """Integral of absolute error ``int |e| dt`` (trapezoidal rule)."""
-    return float(np.trapezoid(np.abs(e), t)) if t.size > 1 else 0.0
+@numba.njit(cache=True, inline="always")
+def accumulate(k, t, error, u, ua, eps_hat, settings, outputs, inputs):
+    """Add sample ``k`` (time ``t``) to the accumulators; see the module docstring for the formulas."""
+    t_fault = settings[FAULT_TIME]  # nan when there is no fault
+    after = t >= t_fault
+    before = t < t_fault
+    last = t >= settings[LAST_QUARTER_START]
+    for i in range(error.shape[0]):
+        e = error[i]
+        a = abs(e)
+        e2 = e * e
+        row = outputs[i]
+        row[SUM_E2] += e2
+        row[COUNT] += 1.0
+        if before:
+            row[SUM_E2_BEFORE] += e2
+            row[COUNT_BEFORE] += 1.0
+        if after:
+            row[SUM_E2_AFTER] += e2
+            row[COUNT_AFTER] += 1.0
+            row[PEAK_AFTER] = max(row[PEAK_AFTER], a)
+            if a >= settings[BAND]:
+                row[LAST_OUTSIDE] = k
+        if last:
+            row[SUM_E2_LAST] += e2
+            row[COUNT_LAST] += 1.0
+        row[SUM_ABS] += a
+        if k == 0:
+            row[FIRST_ABS] = a
+        row[LAST_ABS] = a
+        row[MAX_ABS] = max(row[MAX_ABS], a)
+    for i in range(u.shape[0]):
+        row = inputs[i]
+        row[PEAK_U] = max(row[PEAK_U], abs(u[i]))
+        row[SUM_U2] += u[i] * u[i]
+        row[PEAK_UA] = max(row[PEAK_UA], abs(ua[i]))
+        if k > 0:
+            row[VARIATION] += abs(u[i] - row[PREVIOUS_U])
+        row[PREVIOUS_U] = u[i]
+        if after:
+            row[PEAK_U_AFTER] = max(row[PEAK_U_AFTER], abs(u[i]))
+        row[EPS_HAT_LAST] = eps_hat[i]
+
+
+def _root_mean(total: float, count: float) -> float:
+    return math.sqrt(total / count) if count else math.nan
+
+
+def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float, fault_time: float | None,
+             complete: bool, output_names, input_names) -> tuple[dict, dict]:
+    """``(per-output, per-input)`` metric dictionaries from the accumulators."""
+    per_output = {}
+    for name, row in zip(output_names, outputs):
+        entry = {
+            "rmse": _root_mean(row[SUM_E2], row[COUNT]),
+            "rmse_last_quarter": _root_mean(row[SUM_E2_LAST], row[COUNT_LAST]),
+            "iae": dt * (row[SUM_ABS] - 0.5 * (row[FIRST_ABS] + row[LAST_ABS])) if samples > 1 else 0.0,
+            "max_abs_error": float(row[MAX_ABS]) if samples else math.nan,
+        }
+        if fault_time is not None:
+            last_outside = int(row[LAST_OUTSIDE])
+            if not complete or last_outside == samples - 1:
+                recovery = math.inf
+            elif last_outside < 0:
+                recovery = 0.0
+            else:
+                recovery = (last_outside + 1) * dt - fault_time
+            entry.update({
+                "rmse_before_fault": _root_mean(row[SUM_E2_BEFORE], row[COUNT_BEFORE]),
+                "rmse_after_fault": _root_mean(row[SUM_E2_AFTER], row[COUNT_AFTER]),
+                "peak_after_fault": float(row[PEAK_AFTER]) if row[COUNT_AFTER] else math.nan,
+                "recovery_time": recovery,
+                "recovered": math.isfinite(recovery),
+            })
+        per_output[name] = entry
+    per_input = {}
+    for name, row in zip(input_names, inputs):
+        entry = {
+            "u_peak": float(row[PEAK_U]) if samples else math.nan,
+            "u_rms": _root_mean(row[SUM_U2], samples),
+            "ua_peak": float(row[PEAK_UA]) if samples else math.nan,
+            "chattering": float(row[VARIATION]) / ((samples - 1) * dt) if samples > 1 else 0.0,
+            "eps_hat_final": float(row[EPS_HAT_LAST]) if samples else math.nan,
+        }
+        if fault_time is not None:
+            entry["u_peak_after_fault"] = float(row[PEAK_U_AFTER])
+        per_input[name] = entry
+    return per_output, per_input
+
+
+def metrics_dict(scenario, plant, outputs, inputs, samples: int, diverged_at: float | None) -> dict:
+    """The JSON-ready metrics of one run (see the module docstring)."""
+    fault_time = scenario.metrics.fault_time
+    per_output, per_input = finalize(outputs, inputs, samples=samples, dt=scenario.sim.dt,
+                                     fault_time=fault_time, complete=diverged_at is None,
+                                     output_names=plant.output_names, input_names=plant.input_names)
+    return {
+        "scenario": scenario.name,
+        "bounded": diverged_at is None,
+        "diverged_at": diverged_at,
+        "fault_time": fault_time,
+        "band": scenario.metrics.band,
+        "T": scenario.sim.T,
+        "dt": scenario.sim.dt,
+        "samples": int(samples),
+        "outputs": per_output,
+        "inputs": per_input,
+    }
 
 
 def peak(values: np.ndarray) -> float:
-    """``max_k |v_k|`` over a window; ``nan`` for an empty window."""
+    """``max_k |v_k|`` over a window of samples; ``nan`` for an empty window."""
     return float(np.max(np.abs(values))) if values.size else math.nan
-
-
-def recovery_time(t: np.ndarray, e: np.ndarray, t_fault: float, band: float, complete: bool = True) -> float:
-    """Time after ``T_f`` until ``|e|`` stays below ``band`` for the rest of the run.
-
-    ``min {tau >= 0 : |e(t)| < band for all t >= T_f + tau}``, measured on the samples: 0 if the
-    error never leaves the band after the fault, ``inf`` if it is still outside at the end (or
-    the run did not complete).
-    """
-    if not complete:
-        return math.inf
-    after = t >= t_fault
-    outside = np.flatnonzero(after & (np.abs(e) >= band))
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    if last == t.size - 1:
-        return math.inf
-    return float(t[last + 1] - t_fault)
-
-
-def chattering(t: np.ndarray, u: np.ndarray) -> float:
-    """Total variation per second ``sum_k |u_(k+1) - u_k| / T`` (N·m/s for a torque)."""
-    if t.size < 2:
-        return 0.0
-    return float(np.sum(np.abs(np.diff(u))) / (t[-1] - t[0]))
 
 
 def window(t: np.ndarray, start: float = -math.inf, end: float = math.inf) -> np.ndarray:
     """Boolean mask of the samples with ``start <= t <= end``."""
     return (t >= start) & (t <= end)
-
-
-def compute_metrics(result) -> dict:
-    """All metrics of ``result`` as a JSON-ready dict.
-
-    Per output ``y_i``: ``rmse`` over the run, ``rmse_before_fault`` (``t < T_f``),
-    ``rmse_after_fault`` (``t >= T_f``), ``rmse_last_quarter`` (``t >= 3T/4``),
-    ``peak_after_fault``, ``recovery_time`` (``None`` in JSON when infinite, with
-    ``recovered = false``), ``iae``; per input: ``u_peak``, ``u_rms``, ``ua_peak``,
-    ``chattering``, final ``eps_hat``. Overall: ``bounded`` (the run completed and no state left
-    ``sim.divergence_bound``), ``diverged_at``. Windows that do not exist (no fault) give ``None``.
-    """
-    sc = result.scenario
-    t = result.t
-    e = result.error
-    t_fault = sc.metrics.fault_time
-    band = sc.metrics.band
-    complete = not result.diverged
-    horizon = sc.sim.T
-    last_quarter = t >= 0.75 * horizon
-    outputs = {}
-    for i, name in enumerate(result.plant.output_names):
-        ei = e[:, i]
-        entry = {
-            "rmse": rmse(ei),
-            "rmse_last_quarter": rmse(ei[last_quarter]),
-            "iae": iae(t, ei),
-            "max_abs_error": peak(ei),
-        }
-        if t_fault is not None:
-            before, after = t < t_fault, t >= t_fault
-            rec = recovery_time(t, ei, t_fault, band, complete)
-            entry.update({
-                "rmse_before_fault": rmse(ei[before]),
-                "rmse_after_fault": rmse(ei[after]),
-                "peak_after_fault": peak(ei[after]),
-                "recovery_time": rec,
-                "recovered": math.isfinite(rec),
-            })
-        outputs[name] = entry
-    inputs = {}
-    for i, name in enumerate(result.plant.input_names):
-        ui = result.u[:, i]
-        inputs[name] = {
-            "u_peak": peak(ui),
-            "u_rms": rmse(ui),
-            "ua_peak": peak(result.ua[:, i]),
-            "chattering": chattering(t, ui),
-            "eps_hat_final": float(result.eps_hat[-1, i]) if t.size else math.nan,
-        }
-        if t_fault is not None:
-            inputs[name]["u_peak_after_fault"] = peak(ui[t >= t_fault])
-    return {
-        "scenario": sc.name,
-        "bounded": complete,
-        "diverged_at": result.diverged_at,
-        "fault_time": t_fault,
-        "band": band,
-        "T": horizon,
-        "dt": sc.sim.dt,
-        "samples": int(t.size),
-        "outputs": outputs,
-        "inputs": inputs,
-    }
 
 
 def to_json_ready(obj):

@@ -22,17 +22,20 @@ SINE, CONSTANT = range(2)
 KIND, AMPLITUDE, FREQUENCY, PHASE, OFFSET = range(5)
 
 
-@numba.njit(cache=True)
-def reference_derivative(signal, t, order):
-    """``d^order y_d / dt^order`` at ``t`` for one packed signal row."""
-    if order == 0:
-        value = signal[OFFSET]
-    else:
-        value = 0.0
-    if signal[KIND] == SINE:
-        w = signal[FREQUENCY]
-        value += signal[AMPLITUDE] * w ** order * math.sin(w * t + signal[PHASE] + order * 0.5 * math.pi)
-    return value
+@numba.njit(cache=True, inline="always")
+def reference_derivatives(signals, i, t, count, out):
+    """``out[j] = d^j y_di / dt^j`` at ``t`` for ``j < count`` (one sine and one cosine)."""
+    w = signals[i, FREQUENCY]
+    angle = w * t + signals[i, PHASE]
+    sine = signals[i, AMPLITUDE] * math.sin(angle) if signals[i, KIND] == SINE else 0.0
+    cosine = signals[i, AMPLITUDE] * math.cos(angle) if signals[i, KIND] == SINE else 0.0
+    scale = 1.0
+    for j in range(count):
+        phase = j % 4  # derivatives of sin cycle: sin, cos, -sin, -cos
+        base = sine if phase % 2 == 0 else cosine
+        out[j] = scale * (base if phase < 2 else -base)
+        scale *= w
+    out[0] += signals[i, OFFSET]
 
 
 def reference_values(signals: np.ndarray, t: np.ndarray, order: int = 0) -> np.ndarray:

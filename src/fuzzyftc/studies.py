@@ -1,4 +1,4 @@
-"""Studies made of many runs: running scenarios over the cores, and the K, Q choice (ambiguity A2).
+"""Studies made of many runs: the K, Q choice (ambiguity A2).
 
 The paper never gives ``K`` (error dynamics, eq. 26) or ``Q`` (Lyapunov equation, eq. 27). We
 choose them with the tool itself: ``K`` places a double pole of the error dynamics at ``-p``,
@@ -16,35 +16,17 @@ Note the scale: ``P`` is linear in ``Q``, so ``s = e^T P B`` and with it the ada
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
 from .scenarios import load_scenario
-from .simulation import simulate
+from .simulation import simulate_batch
 
 PAPER_CASES = ("paper-case1", "paper-case2", "paper-case3")
 DEFAULT_POLES = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
 DEFAULT_Q_SCALES = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0)
-
-
-def run_many(scenarios: Sequence, workers: int | None = None, progress: Callable[[int], None] | None = None):
-    """Simulate ``scenarios`` on a thread pool (the kernel releases the GIL); results in order.
-
-    ``progress(1)`` is called after each finished run, for a progress bar.
-    """
-    workers = workers or min(len(scenarios), os.cpu_count() or 1) or 1
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(simulate, sc) for sc in scenarios]
-        results = []
-        for fut in futures:
-            results.append(fut.result())
-            if progress:
-                progress(1)
-    return results
 
 
 def error_dynamics_gain(pole: float) -> list[float]:
@@ -107,7 +89,7 @@ def gain_sweep(poles=DEFAULT_POLES, q_scales=DEFAULT_Q_SCALES, cases=PAPER_CASES
         load_scenario(case, {**(overrides or {}), "controller.K": error_dynamics_gain(p), "controller.Q": q})
         for p, q in grid for case in cases
     ]
-    results = run_many(scenarios, progress=progress)
+    results = simulate_batch(scenarios, keep="metrics", progress=progress or False)
     shape = (len(poles), len(q_scales))
     objective = np.empty(shape)
     diverged = np.zeros(shape, dtype=bool)

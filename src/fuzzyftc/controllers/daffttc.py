@@ -75,16 +75,16 @@ def lyapunov_matrix(K, Q) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-@numba.njit(cache=True)
-def sliding_variable(error, p_last_column, order):
-    """``s = e^T P B`` (15)-(17): ``P B`` is the last column of ``P``."""
+@numba.njit(cache=True, inline="always")
+def sliding_variable(error, p_last, i, order):
+    """``s_i = e_i^T P_i B_i`` (15)-(17): ``P_i B_i`` is the last column of ``P_i`` (row ``i`` of ``p_last``)."""
     s = 0.0
     for j in range(order):
-        s += error[j] * p_last_column[j]
+        s += error[j] * p_last[i, j]
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def switching_function(s, kind, width):
     """``sign(s)`` of (15), or its smooth replacement ``sat(s/width)`` / ``tanh(s/width)``."""
     if kind == SIGN:
@@ -98,7 +98,7 @@ def switching_function(s, kind, width):
     return math.tanh(s / width)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def robust_term(s, eps_hat, sigma, kind, width):
     """``u_r = sign(s) eps_hat - sigma^2`` (15)."""
     return switching_function(s, kind, width) * eps_hat - sigma * sigma

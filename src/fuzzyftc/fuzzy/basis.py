@@ -34,41 +34,45 @@ import numpy as np
 CLIP_SPANS = 1e6
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def gaussian_membership(z, center, width):
     """Gaussian membership ``exp(-((z - center) / width)^2 / 2)`` (Section 4)."""
     d = (z - center) / width
     return math.exp(-0.5 * d * d)
 
 
-@numba.njit(cache=True)
-def normalized_memberships(z, centers, widths, n_sets, out):
+@numba.njit(cache=True, inline="always")
+def normalized_memberships(z, n_inputs, centers, widths, n_sets, system, out):
     """Per-input normalised memberships ``mu_jl / sum_l mu_jl``, finite for any finite ``z``.
 
     Parameters
     ----------
-    z : (d,) float array
-        Inputs of the fuzzy system.
-    centers, widths : (d, m_max) float arrays
-        Centres and widths of the sets of every input (rows padded beyond ``n_sets[j]``).
-    n_sets : (d,) int array
+    z : (d_max,) float array
+        Inputs of the fuzzy system; the first ``n_inputs`` are used.
+    centers, widths : (systems, d_max, m_max) float arrays
+        Centres and widths of the sets of every input of every fuzzy system (padded).
+    n_sets : (systems, d_max) int array
         Number of sets of every input.
-    out : (d, m_max) float array
-        Written: row ``j`` sums to 1 over its first ``n_sets[j]`` entries.
+    system : int
+        Which fuzzy system (subsystem) to evaluate.
+    out : (d_max, m_max) float array
+        Written: row ``j`` sums to 1 over its first ``n_sets[system, j]`` entries.
+
+    The arrays are indexed rather than sliced so that the compiled loop creates no views.
     """
-    for j in range(z.shape[0]):
-        m = n_sets[j]
-        lo = hi = centers[j, 0]
-        widest = widths[j, 0]
+    for j in range(n_inputs):
+        m = n_sets[system, j]
+        lo = hi = centers[system, j, 0]
+        widest = widths[system, j, 0]
         for l in range(1, m):
-            lo = min(lo, centers[j, l])
-            hi = max(hi, centers[j, l])
-            widest = max(widest, widths[j, l])
+            lo = min(lo, centers[system, j, l])
+            hi = max(hi, centers[system, j, l])
+            widest = max(widest, widths[system, j, l])
         span = CLIP_SPANS * (hi - lo + widest)
         zj = min(max(z[j], lo - span), hi + span)
         d_min = math.inf
         for l in range(m):
-            d = abs((zj - centers[j, l]) / widths[j, l])
+            d = abs((zj - centers[system, j, l]) / widths[system, j, l])
             out[j, l] = d
             if d < d_min:
                 d_min = d
@@ -83,23 +87,28 @@ def normalized_memberships(z, centers, widths, n_sets, out):
             out[j, l] /= total
 
 
-@numba.njit(cache=True)
-def firing_strengths(memberships, n_sets, w):
+@numba.njit(cache=True, inline="always")
+def firing_strengths(memberships, n_inputs, n_sets, system, w):
     """Normalised firing strengths ``w`` (10) from per-input normalised memberships.
 
-    Rule ``k`` enumerates the set indices ``(l_1, ..., l_d)`` in C order (the last input
-    varies fastest), so ``theta`` reshaped to ``(m_1, ..., m_d)`` is indexed by the sets.
+    Rule ``k`` enumerates the set indices ``(l_1, ..., l_d)`` with the *first* input varying
+    fastest (Fortran order): ``k = l_1 + m_1 (l_2 + m_2 (l_3 + ...))``, so ``theta`` reshaped to
+    ``(m_1, ..., m_d)`` in Fortran order is indexed by the sets. The product t-norm is built as a
+    chain of outer products, input by input, in place: block ``l`` of the new vector is the old
+    vector times ``mu_jl``. Each block is a long contiguous loop that vectorises; the count is
+    ``m_1 + m_1 m_2 + ... + N`` products for ``N`` rules and no integer division per rule.
     """
-    d = n_sets.shape[0]
-    n_rules = w.shape[0]
-    for k in range(n_rules):
-        rest = k
-        value = 1.0
-        for j in range(d - 1, -1, -1):
-            l = rest % n_sets[j]
-            rest //= n_sets[j]
-            value *= memberships[j, l]
-        w[k] = value
+    w[0] = 1.0
+    size = 1
+    for j in range(n_inputs):
+        m = n_sets[system, j]
+        for l in range(m - 1, -1, -1):  # block 0 overwrites the old vector itself, so it goes last
+            mu = memberships[j, l]
+            # unsigned offsets: no negative-index wraparound, so the loop vectorises
+            base = numba.uint64(l * size)
+            for a in range(numba.uint64(size)):
+                w[base + a] = w[a] * mu
+        size *= m
 
 
 @dataclass(frozen=True)
@@ -155,9 +164,10 @@ class FuzzyBasis:
             raise ValueError(f"expected {self.n_inputs} inputs, got shape {z.shape}")
         c, s = self.padded()
         mem = np.empty_like(c)
-        normalized_memberships(z, c, s, self.n_sets, mem)
+        n_sets = self.n_sets[None, :]
+        normalized_memberships(z, self.n_inputs, c[None], s[None], n_sets, 0, mem)
         w = np.empty(self.n_rules)
-        firing_strengths(mem, self.n_sets, w)
+        firing_strengths(mem, self.n_inputs, n_sets, 0, w)
         return w
 
     def evaluate_direct(self, z) -> np.ndarray:
@@ -167,5 +177,5 @@ class FuzzyBasis:
               for j, (c, s) in enumerate(zip(self.centers, self.widths))],
             indexing="ij",
         )
-        mu = np.prod(np.stack(grids), axis=0).ravel()
+        mu = np.prod(np.stack(grids), axis=0).ravel(order="F")  # first input fastest, as the kernel
         return mu / mu.sum()

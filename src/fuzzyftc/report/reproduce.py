@@ -12,7 +12,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from ..metrics import to_json_ready
 from ..outputs import write_run
 from ..scenarios import load_scenario
-from ..studies import PAPER_CASES, gain_sweep, run_many
+from ..simulation import simulate_batch
+from ..studies import PAPER_CASES, gain_sweep
 from .claims import evaluate_claims, ideal_command
 from .register import REGISTER
 
@@ -63,14 +64,15 @@ def reproduce(out_dir, console: Console | None = None, sweep: bool = True) -> Pa
     with Progress(*columns, console=console, transient=False) as progress:
         task = progress.add_task("paper cases", total=len(cases))
         advance = lambda n: progress.advance(task, n)  # noqa: E731
-        results = dict(zip(cases, run_many(list(cases.values()), progress=advance)))
+        results = dict(zip(cases, simulate_batch(list(cases.values()), progress=advance)))
         progress.update(task, description="writing the paper cases")
         for name, result in results.items():
             write_run(result, out / name)
         task = progress.add_task("robust-term variants and register alternatives",
                                  total=len(variants) + len(alternatives))
         advance = lambda n: progress.advance(task, n)  # noqa: E731
-        extra = run_many([v[2] for v in variants] + [a[2] for a in alternatives], progress=advance)
+        extra = simulate_batch([v[2] for v in variants] + [a[2] for a in alternatives], keep="metrics",
+                               progress=advance)
         sweep_result = None
         if sweep:
             task = progress.add_task("K, Q sensitivity study (A2)", total=n_sweep)

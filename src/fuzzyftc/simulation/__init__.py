@@ -1,6 +1,6 @@
-"""Simulation: the compiled closed loop, its public entry and the result object."""
+"""Simulation: the compiled closed loop, its public entries and the result objects."""
 
-from .engine import compile_scenario, simulate
-from .result import SimulationResult
+from .engine import compile_scenario, simulate, simulate_batch
+from .result import RunSummary, SimulationResult, metrics_frame
 
-__all__ = ["SimulationResult", "compile_scenario", "simulate"]
+__all__ = ["RunSummary", "SimulationResult", "compile_scenario", "metrics_frame", "simulate", "simulate_batch"]

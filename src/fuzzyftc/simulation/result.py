@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..metrics import metrics_dict
 from ..references import reference_values
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -41,6 +42,8 @@ class SimulationResult:
         The process disturbance ``d_i`` applied over each sample period.
     diverged_at : float or None
         Time of divergence (a non-finite value or a state beyond ``sim.divergence_bound``).
+    log_every : int
+        1 for every sample; ``d`` for a trajectory decimated by ``d`` (metrics use every sample).
     """
 
     scenario: "Scenario"
@@ -59,19 +62,24 @@ class SimulationResult:
     disturbance: np.ndarray
     reference_signals: np.ndarray
     diverged_at: float | None = None
-    _metrics: dict | None = field(default=None, repr=False)
+    log_every: int = 1
+    samples: int = 0
+    accumulators: tuple = field(default=(), repr=False)
 
     @classmethod
-    def from_logs(cls, compiled, logs, n_valid: int) -> "SimulationResult":
-        steps = compiled.steps
+    def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs) -> "SimulationResult":
         dt = compiled.scenario.sim.dt
-        t = np.arange(n_valid) * dt
-        data = {name: np.ascontiguousarray(arr[:n_valid]) for name, arr in zip(LOG_FIELDS, logs)}
-        diverged_at = None if n_valid == steps + 1 else float(n_valid * dt)
+        rows = (n_valid - 1) // log_every + 1 if n_valid else 0
+        t = np.arange(rows) * (log_every * dt)
+        data = {name: arr[:rows] if rows < arr.shape[0] else arr for name, arr in zip(LOG_FIELDS, logs)}
+        dist = compiled.disturbance
+        kept = np.arange(rows) * log_every
+        disturbance = dist[kept] if dist.shape[0] > 1 else np.repeat(dist, rows, axis=0)
         return cls(
             scenario=compiled.scenario, plant=compiled.plant, t=t,
-            yd=reference_values(compiled.reference, t), disturbance=compiled.disturbance[:n_valid].copy(),
-            reference_signals=compiled.reference, diverged_at=diverged_at, **data,
+            yd=reference_values(compiled.reference, t), disturbance=disturbance,
+            reference_signals=compiled.reference, diverged_at=_diverged_at(compiled, n_valid),
+            log_every=log_every, samples=n_valid, accumulators=(outputs, inputs), **data,
         )
 
     @property
@@ -112,15 +120,54 @@ class SimulationResult:
         return pd.DataFrame(columns)
 
     def metrics(self) -> dict:
-        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
-        if self._metrics is None:
-            from ..metrics import compute_metrics
-
-            self._metrics = compute_metrics(self)
-        return self._metrics
+        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""
+        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at)
 
     def plot(self, path=None, **kwargs):
         """The eight panels of the paper's Figs. 3-5 (see :func:`fuzzyftc.plotting.plot_result`)."""
         from ..plotting import plot_result
 
         return plot_result(self, path=path, **kwargs)
+
+
+def _diverged_at(compiled, n_valid: int) -> float | None:
+    return None if n_valid == compiled.steps + 1 else float(n_valid * compiled.scenario.sim.dt)
+
+
+@dataclass
+class RunSummary:
+    """What a metrics-only run keeps: the scenario, its metrics and whether it diverged."""
+
+    scenario: "Scenario"
+    plant: "Plant"
+    diverged_at: float | None
+    samples: int
+    accumulators: tuple = field(repr=False, default=())
+
+    @classmethod
+    def from_accumulators(cls, compiled, n_valid: int, outputs, inputs) -> "RunSummary":
+        return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid), n_valid, (outputs, inputs))
+
+    @property
+    def diverged(self) -> bool:
+        return self.diverged_at is not None
+
+    def metrics(self) -> dict:
+        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
+        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at)
+
+
+def metrics_frame(results) -> "pd.DataFrame":
+    """One row per run: the scenario name, ``bounded``, ``diverged_at`` and every metric as
+    ``<output or input>.<metric>`` (e.g. ``y1.rmse``, ``u2.chattering``)."""
+    import pandas as pd
+
+    rows = []
+    for result in results:
+        m = result.metrics()
+        row = {"scenario": m["scenario"], "bounded": m["bounded"], "diverged_at": m["diverged_at"]}
+        for group in ("outputs", "inputs"):
+            for name, values in m[group].items():
+                row.update({f"{name}.{key}": value for key, value in values.items()})
+        rows.append(row)
+    return pd.DataFrame(rows)
