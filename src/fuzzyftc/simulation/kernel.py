@@ -47,6 +47,7 @@ from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
 from ..fuzzy.basis import firing_strengths, normalized_memberships
 from ..metrics import accumulate
 from ..references import reference_derivatives
+from .unmanaged import unmanaged
 
 # Reassociation lets LLVM vectorise the reductions (w^T theta) and contract a*b + c into FMAs;
 # no-NaN/no-inf assumptions are deliberately left out, so divergence checks stay exact.
@@ -265,53 +266,69 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
         Samples computed; ``steps + 1`` unless the run diverged (a non-finite value, or a state
         beyond ``bound``), in which case the loop stops after the last good sample.
     """
-    # tuples are unpacked once, here: unpacking one inside the loop costs an atomic
-    # reference-count update per array, every time
     dt, steps, mode, substeps, bound = sim
-    log_x, log_z, log_u, log_ua, log_uf, log_s, log_eps, log_sigma, log_theta = logs
-    sources, n_inputs, n_sets, centers, widths = fuzzy
-    fault_target, fault_start, fault_end, fault_rho, fault_ubar, fault_stuck = actuator
-    ops, args, bounds = programs
-    sensor_target, sensor_kind, sensor_start, sensor_end, sensor_value, sensor_noise = sensor
     n = 0
     for i in range(orders.shape[0]):
         n += orders[i]
+    q = orders.shape[0]
+    size = Z0.shape[0]
+    # state, stage buffers and work arrays, allocated once per run
+    work = (
+        Z0.copy(), Theta0.copy(), Z0.copy(), Theta0.copy(),  # Z, Theta and their stage states
+        np.zeros((4, size)), np.zeros((4, Theta0.shape[0], Theta0.shape[1])),  # RK4 stage rates
+        np.zeros(n), np.zeros(q), np.zeros(q), np.zeros(q), np.zeros(q), np.zeros(q),  # z u ua rho ubar s
+        np.zeros(q), np.zeros(q), np.zeros(n), np.zeros(q), np.zeros(orders.max()), np.zeros(1),
+        np.zeros(fuzzy[0].shape[1]), np.zeros((fuzzy[3].shape[1], fuzzy[3].shape[2])), np.zeros(Theta0.shape[1]),
+        np.zeros(1 + n + q), np.zeros(MAX_STACK),
+        np.full((actuator[0].shape[0], q), np.nan), np.full(sensor[0].shape[0], np.nan),  # stuck latches
+    )
+    # the work arrays stay alive until _integrate returns: its unmanaged views are safe
+    return _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
+                      filter_den, actuator, programs, sensor, disturbance, measurement_noise, sim, logs,
+                      log_every, metric_settings, metric_outputs, metric_inputs, work)
+
+
+@numba.njit(cache=True, fastmath=FAST)
+def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
+               filter_den, actuator, programs, sensor, disturbance, measurement_noise, sim, logs,
+               log_every, metric_settings, metric_outputs, metric_inputs, work):
+    """The time loop of :func:`closed_loop`, on unmanaged views of every array (see
+    :mod:`fuzzyftc.simulation.unmanaged`: the caller holds all of them for the whole call)."""
+    dt, steps, mode, substeps, bound = sim
+    plant_params, orders, offsets = unmanaged(plant_params), unmanaged(orders), unmanaged(offsets)
+    reference, p_last, gains = unmanaged(reference), unmanaged(p_last), unmanaged(gains)
+    filter_den = unmanaged(filter_den)
+    disturbance, measurement_noise = unmanaged(disturbance), unmanaged(measurement_noise)
+    metric_settings = unmanaged(metric_settings)
+    metric_outputs, metric_inputs = unmanaged(metric_outputs), unmanaged(metric_inputs)
+    sources, n_inputs, n_sets = unmanaged(fuzzy[0]), unmanaged(fuzzy[1]), unmanaged(fuzzy[2])
+    centers, widths = unmanaged(fuzzy[3]), unmanaged(fuzzy[4])
+    fault_target, fault_start, fault_end = unmanaged(actuator[0]), unmanaged(actuator[1]), unmanaged(actuator[2])
+    fault_rho, fault_ubar, fault_stuck = unmanaged(actuator[3]), unmanaged(actuator[4]), unmanaged(actuator[5])
+    ops, args, bounds = unmanaged(programs[0]), unmanaged(programs[1]), unmanaged(programs[2])
+    sensor_target, sensor_kind, sensor_start = unmanaged(sensor[0]), unmanaged(sensor[1]), unmanaged(sensor[2])
+    sensor_end, sensor_value, sensor_noise = unmanaged(sensor[3]), unmanaged(sensor[4]), unmanaged(sensor[5])
+    log_x, log_z, log_u = unmanaged(logs[0]), unmanaged(logs[1]), unmanaged(logs[2])
+    log_ua, log_uf, log_s = unmanaged(logs[3]), unmanaged(logs[4]), unmanaged(logs[5])
+    log_eps, log_sigma, log_theta = unmanaged(logs[6]), unmanaged(logs[7]), unmanaged(logs[8])
+    Z, Theta, Zs, Theta_s = unmanaged(work[0]), unmanaged(work[1]), unmanaged(work[2]), unmanaged(work[3])
+    dZ, dTheta = unmanaged(work[4]), unmanaged(work[5])
+    z, u, ua, rho, ubar, s = (unmanaged(work[6]), unmanaged(work[7]), unmanaged(work[8]), unmanaged(work[9]),
+                              unmanaged(work[10]), unmanaged(work[11]))
+    e_true, eps_now, x_buffer, f_buffer = unmanaged(work[12]), unmanaged(work[13]), unmanaged(work[14]), unmanaged(work[15])
+    error, yd, fuzzy_inputs = unmanaged(work[16]), unmanaged(work[17]), unmanaged(work[18])
+    memberships, w, variables, stack = unmanaged(work[19]), unmanaged(work[20]), unmanaged(work[21]), unmanaged(work[22])
+    actuator_latch, sensor_latch = unmanaged(work[23]), unmanaged(work[24])
+
+    n = x_buffer.shape[0]
     q = orders.shape[0]
     nf = filter_den.shape[0]
     filter_offset = n
     eps_offset = n + q * nf
     sigma_offset = eps_offset + q
-    size = Z0.shape[0]
+    size = Z.shape[0]
     # sampled mode integrates plant and filter by RK4, the adaptive states by Euler
     n_rk = size if mode == CONTINUOUS else n + q * nf
-    rk_theta = mode == CONTINUOUS
-
-    # state, stage buffers and work arrays, allocated once
-    Z = Z0.copy()
-    Theta = Theta0.copy()
-    Zs = Z0.copy()
-    Theta_s = Theta0.copy()
-    dZ = np.zeros((4, size))
-    dTheta = np.zeros((4, Theta0.shape[0], Theta0.shape[1]))
-    z = np.zeros(n)
-    u = np.zeros(q)
-    ua = np.zeros(q)
-    rho = np.zeros(q)
-    ubar = np.zeros(q)
-    s = np.zeros(q)
-    e_true = np.zeros(q)
-    eps_now = np.zeros(q)
-    x_buffer = np.zeros(n)
-    f_buffer = np.zeros(q)
-    error = np.zeros(orders.max())
-    yd = np.zeros(1)
-    fuzzy_inputs = np.zeros(sources.shape[1])
-    memberships = np.zeros((centers.shape[1], centers.shape[2]))
-    w = np.zeros(Theta0.shape[1])
-    variables = np.zeros(1 + n + q)
-    stack = np.zeros(MAX_STACK)
-    actuator_latch = np.full((fault_target.shape[0], q), np.nan)
-    sensor_latch = np.full(sensor_target.shape[0], np.nan)
 
     for k in range(steps + 1):
         t = k * dt
