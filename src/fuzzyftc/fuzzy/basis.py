@@ -42,7 +42,26 @@ def gaussian_membership(z, center, width):
 
 
 @numba.njit(cache=True, inline="always")
-def normalized_memberships(z, n_inputs, centers, widths, n_sets, system, out):
+def clip_bounds(centers, widths, n_sets, lower, upper):
+    """Per system and input, the universe widened by ``CLIP_SPANS`` times its span (see above)."""
+    for system in range(n_sets.shape[0]):
+        for j in range(n_sets.shape[1]):
+            m = n_sets[system, j]
+            if m == 0:
+                continue
+            lo = hi = centers[system, j, 0]
+            widest = widths[system, j, 0]
+            for l in range(1, m):
+                lo = min(lo, centers[system, j, l])
+                hi = max(hi, centers[system, j, l])
+                widest = max(widest, widths[system, j, l])
+            span = CLIP_SPANS * (hi - lo + widest)
+            lower[system, j] = lo - span
+            upper[system, j] = hi + span
+
+
+@numba.njit(cache=True, inline="always")
+def normalized_memberships(z, n_inputs, centers, widths, n_sets, lower, upper, system, out):
     """Per-input normalised memberships ``mu_jl / sum_l mu_jl``, finite for any finite ``z``.
 
     Parameters
@@ -53,6 +72,8 @@ def normalized_memberships(z, n_inputs, centers, widths, n_sets, system, out):
         Centres and widths of the sets of every input of every fuzzy system (padded).
     n_sets : (systems, d_max) int array
         Number of sets of every input.
+    lower, upper : (systems, d_max) float arrays
+        Clip bounds from :func:`clip_bounds`.
     system : int
         Which fuzzy system (subsystem) to evaluate.
     out : (d_max, m_max) float array
@@ -62,14 +83,7 @@ def normalized_memberships(z, n_inputs, centers, widths, n_sets, system, out):
     """
     for j in range(n_inputs):
         m = n_sets[system, j]
-        lo = hi = centers[system, j, 0]
-        widest = widths[system, j, 0]
-        for l in range(1, m):
-            lo = min(lo, centers[system, j, l])
-            hi = max(hi, centers[system, j, l])
-            widest = max(widest, widths[system, j, l])
-        span = CLIP_SPANS * (hi - lo + widest)
-        zj = min(max(z[j], lo - span), hi + span)
+        zj = min(max(z[j], lower[system, j]), upper[system, j])
         d_min = math.inf
         for l in range(m):
             d = abs((zj - centers[system, j, l]) / widths[system, j, l])
@@ -165,7 +179,9 @@ class FuzzyBasis:
         c, s = self.padded()
         mem = np.empty_like(c)
         n_sets = self.n_sets[None, :]
-        normalized_memberships(z, self.n_inputs, c[None], s[None], n_sets, 0, mem)
+        lower, upper = np.empty((1, self.n_inputs)), np.empty((1, self.n_inputs))
+        clip_bounds(c[None], s[None], n_sets, lower, upper)
+        normalized_memberships(z, self.n_inputs, c[None], s[None], n_sets, lower, upper, 0, mem)
         w = np.empty(self.n_rules)
         firing_strengths(mem, self.n_inputs, n_sets, 0, w)
         return w

@@ -4,7 +4,8 @@ One call of :func:`closed_loop` runs one whole simulation with no Python in its 
 it needs arrives as preallocated arrays (QuantEcon style): validation, seeding, random draws and
 allocation are done by :mod:`fuzzyftc.simulation.engine`.
 
-The integrated state is a vector ``Z`` and a matrix ``Theta``::
+The integrated state is a vector ``Z`` and a matrix ``Theta`` (every subsystem has the same rule
+count, one ``[fuzzy]`` layout)::
 
     Z     = [ x (n states) | filter states (q * n_f) | eps_hat (q) | sigma (q) ]
     Theta = [ theta_1 ; ... ; theta_q ]          (q, N): the rule conclusions, eqs. (9), (16)
@@ -30,6 +31,9 @@ Why the code looks the way it does (docs/performance.md has the measurements):
   reference-count updates, which dominated the loop when it still made them;
 - the stage buffers are ``(4, ...)`` arrays indexed by the stage, so that each helper has a
   single call site and is inlined once;
+- ``theta`` has no RK4 stage state: its rate (16) does not depend on it, so each stage needs only
+  ``w^T theta_k`` and ``w^T w_(stage-1)``, and the step one weighted sum of the four ``w``
+  (see :func:`_control_law`, :func:`_theta_update`); this cut the memory traffic of a step by half;
 - loops over rules index with loop variables, so Numba emits no negative-index wraparound and
   LLVM vectorises them; ``FAST`` allows reassociating the ``w^T theta`` reduction.
 """
@@ -44,7 +48,7 @@ import numpy as np
 from ..controllers.daffttc import robust_term, sliding_variable
 from ..faults.expressions import MAX_STACK, evaluate_program
 from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
-from ..fuzzy.basis import firing_strengths, normalized_memberships
+from ..fuzzy.basis import clip_bounds, firing_strengths, normalized_memberships
 from ..metrics import accumulate
 from ..references import reference_derivatives
 from .unmanaged import unmanaged
@@ -92,15 +96,22 @@ def _measure(t, t_step, k, Zs, n, target, kind, start, end, value, unit_noise, m
 
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
-def _control_law(t, stage, z, Zs, Theta_s, dZ, dTheta, orders, offsets, reference, p_last, gains,
-                 sources, n_inputs, n_sets, centers, widths, shared_basis, filter_offset, filter_order,
-                 eps_offset, sigma_offset, fuzzy_inputs, memberships, w, error, u, s_out):
-    """DAFFTTC for every subsystem: ``u`` (14)-(15) and the adaptive rates (16)-(18) of ``stage``.
+def _control_law(t, stage, h, z, Zs, Theta, W, S, dZ, orders, offsets, reference, p_last, gains,
+                 sources, n_inputs, n_sets, centers, widths, lower, upper, shared_basis, filter_offset,
+                 filter_order, eps_offset, sigma_offset, fuzzy_inputs, memberships, error, u):
+    """DAFFTTC for every subsystem at RK4 stage ``stage`` (node ``h`` after the sample): the
+    control ``u`` (14)-(15), the rates of ``eps_hat`` and ``sigma`` (17)-(18) into ``dZ``, and the
+    basis ``W[stage]`` and sliding variables ``S[stage]`` that define the rate of ``theta`` (16).
 
-    With ``shared_basis`` (every subsystem has the same fuzzy inputs and sets, as in the paper)
-    the firing strengths are computed once and serve every subsystem.
+    Why ``theta`` has no stage state: its rate ``gamma s w(x)`` (16) does not depend on ``theta``,
+    so the RK4 stage state ``theta_k + h k_(stage-1)`` only ever enters through
+    ``w^T theta = w^T theta_k + h gamma s_(stage-1) (w^T w_(stage-1))`` — two dot products instead
+    of forming, storing and reading a second copy of ``theta`` at every stage. With
+    ``shared_basis`` (every subsystem has the same fuzzy inputs and sets, as in the paper) the
+    firing strengths and ``w^T w_(stage-1)`` are computed once and serve every subsystem.
     """
-    n_rules = Theta_s.shape[1]
+    n_rules = Theta.shape[1]
+    overlap = 0.0
     for i in range(orders.shape[0]):
         n = orders[i]
         off = offsets[i]
@@ -108,26 +119,47 @@ def _control_law(t, stage, z, Zs, Theta_s, dZ, dTheta, orders, offsets, referenc
         for j in range(n):  # tracking error vector (5)-(7), from the measured state
             error[j] -= z[off + j]
         s = sliding_variable(error, p_last, i, n)
+        b = 0 if shared_basis else i
+        w = W[stage, b]
         if i == 0 or not shared_basis:
             d = n_inputs[i]
             for j in range(d):  # fuzzy inputs: measured states, or the filtered control u_fi (A4)
                 src = sources[i, j]
                 fuzzy_inputs[j] = z[src] if src >= 0 else Zs[filter_offset + i * filter_order]
-            normalized_memberships(fuzzy_inputs, d, centers, widths, n_sets, i, memberships)
+            normalized_memberships(fuzzy_inputs, d, centers, widths, n_sets, lower, upper, i, memberships)
             firing_strengths(memberships, d, n_sets, i, w)  # w_i(x), eq. (10)
+            if stage > 0:
+                w_previous = W[stage - 1, b]
+                overlap = 0.0
+                for r in range(n_rules):
+                    overlap += w[r] * w_previous[r]
+        theta = Theta[i]
         fuzzy_output = 0.0
         for r in range(n_rules):
-            fuzzy_output += w[r] * Theta_s[i, r]  # w_i^T theta_i, eq. (9)
-        gamma_s = gains[i, GAMMA] * s
-        for r in range(n_rules):
-            dTheta[stage, i, r] = gamma_s * w[r]  # theta_i' = gamma s w_i, eq. (16)
+            fuzzy_output += w[r] * theta[r]  # w_i^T theta_i, eq. (9), at the sample's theta
+        if stage > 0:  # ... plus the RK4 stage increment of theta, h gamma s_(stage-1) w_(stage-1)
+            fuzzy_output += h * gains[i, GAMMA] * S[stage - 1, i] * overlap
+        S[stage, i] = s
         eps_hat = Zs[eps_offset + i]
         sigma = Zs[sigma_offset + i]
         u_r = robust_term(s, eps_hat, sigma, int(gains[i, ROBUST_KIND]), gains[i, BOUNDARY_WIDTH])  # (15)
         u[i] = fuzzy_output + u_r  # eq. (14)
         dZ[stage, eps_offset + i] = gains[i, ETA] * abs(s)  # eps_hat' = eta |s|, eq. (17)
         dZ[stage, sigma_offset + i] = -gains[i, DELTA0] * sigma  # sigma' = -delta0 sigma, eq. (18)
-        s_out[i] = s
+
+
+@numba.njit(cache=True, fastmath=FAST, inline="always")
+def _theta_update(Theta, W, S, gains, shared_basis, weights):
+    """``theta_i += gamma_i sum_j weights_j s_ij w_ij``: eq. (16) advanced by RK4 (``weights`` =
+    ``dt/6 [1, 2, 2, 1]``) or by forward Euler (``[dt, 0, 0, 0]``)."""
+    for i in range(Theta.shape[0]):
+        b = 0 if shared_basis else i
+        g = gains[i, GAMMA]
+        a0, a1, a2, a3 = g * weights[0] * S[0, i], g * weights[1] * S[1, i], g * weights[2] * S[2, i], g * weights[3] * S[3, i]
+        theta = Theta[i]
+        w0, w1, w2, w3 = W[0, b], W[1, b], W[2, b], W[3, b]
+        for r in range(Theta.shape[1]):
+            theta[r] += a0 * w0[r] + a1 * w1[r] + a2 * w2[r] + a3 * w3[r]
 
 
 @numba.njit(cache=True, inline="always")
@@ -197,27 +229,19 @@ def _plant_and_filter(t, k, stage, Zs, n, plant_f, plant_params, orders, offsets
 
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
-def _rk4_stage_state(Z, Theta, dZ, dTheta, stage, h, count, with_theta, Zs, Theta_s):
-    """Stage state ``Z + h k_(stage-1)`` (``h = 0`` at stage 0: a copy), over ``count`` entries of Z."""
+def _rk4_stage_state(Z, dZ, stage, h, count, Zs):
+    """Stage state ``Zs = Z + h k_(stage-1)`` over the first ``count`` entries (``h = 0``: a copy)."""
     previous = max(stage - 1, 0)
     for r in range(count):
         Zs[r] = Z[r] + h * dZ[previous, r]
-    if with_theta:
-        for i in range(Theta.shape[0]):
-            for r in range(Theta.shape[1]):
-                Theta_s[i, r] = Theta[i, r] + h * dTheta[previous, i, r]
 
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
-def _rk4_update(Z, Theta, dZ, dTheta, h, count, with_theta):
-    """``y += h/6 (k1 + 2 k2 + 2 k3 + k4)`` for the first ``count`` entries of Z (and Theta)."""
+def _rk4_update(Z, dZ, h, count):
+    """``Z += h/6 (k1 + 2 k2 + 2 k3 + k4)`` over the first ``count`` entries."""
     c = h / 6.0
     for r in range(count):
         Z[r] += c * (dZ[0, r] + 2.0 * (dZ[1, r] + dZ[2, r]) + dZ[3, r])
-    if with_theta:
-        for i in range(Theta.shape[0]):
-            for r in range(Theta.shape[1]):
-                Theta[i, r] += c * (dTheta[0, i, r] + 2.0 * (dTheta[1, i, r] + dTheta[2, i, r]) + dTheta[3, i, r])
 
 
 # nogil: independent runs can share a process's threads (fuzzyftc.simulate_batch)
@@ -274,13 +298,15 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
     size = Z0.shape[0]
     # state, stage buffers and work arrays, allocated once per run
     work = (
-        Z0.copy(), Theta0.copy(), Z0.copy(), Theta0.copy(),  # Z, Theta and their stage states
-        np.zeros((4, size)), np.zeros((4, Theta0.shape[0], Theta0.shape[1])),  # RK4 stage rates
-        np.zeros(n), np.zeros(q), np.zeros(q), np.zeros(q), np.zeros(q), np.zeros(q),  # z u ua rho ubar s
-        np.zeros(q), np.zeros(q), np.zeros(n), np.zeros(q), np.zeros(orders.max()), np.zeros(1),
-        np.zeros(fuzzy[0].shape[1]), np.zeros((fuzzy[3].shape[1], fuzzy[3].shape[2])), np.zeros(Theta0.shape[1]),
-        np.zeros(1 + n + q), np.zeros(MAX_STACK),
+        Z0.copy(), Theta0.copy(), Z0.copy(),  # Z, Theta, and the stage state of Z
+        np.zeros((4, size)),  # RK4 stage rates of Z
+        np.zeros((4, Theta0.shape[0], Theta0.shape[1])), np.zeros((4, Theta0.shape[0])),  # stage w and s
+        np.zeros(n), np.zeros(q), np.zeros(q), np.zeros(q), np.zeros(q),  # z, u, ua, rho, ubar
+        np.zeros(q), np.zeros(q), np.zeros(n), np.zeros(q),  # e_true, eps_now, x_buffer, f_buffer
+        np.zeros(orders.max()), np.zeros(1), np.zeros(fuzzy[0].shape[1]),  # error, yd, fuzzy inputs
+        np.zeros((fuzzy[3].shape[1], fuzzy[3].shape[2])), np.zeros(1 + n + q), np.zeros(MAX_STACK),
         np.full((actuator[0].shape[0], q), np.nan), np.full(sensor[0].shape[0], np.nan),  # stuck latches
+        np.zeros(fuzzy[2].shape), np.zeros(fuzzy[2].shape),  # clip bounds of the fuzzy inputs
     )
     # the work arrays stay alive until _integrate returns: its unmanaged views are safe
     return _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
@@ -311,14 +337,16 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
     log_x, log_z, log_u = unmanaged(logs[0]), unmanaged(logs[1]), unmanaged(logs[2])
     log_ua, log_uf, log_s = unmanaged(logs[3]), unmanaged(logs[4]), unmanaged(logs[5])
     log_eps, log_sigma, log_theta = unmanaged(logs[6]), unmanaged(logs[7]), unmanaged(logs[8])
-    Z, Theta, Zs, Theta_s = unmanaged(work[0]), unmanaged(work[1]), unmanaged(work[2]), unmanaged(work[3])
-    dZ, dTheta = unmanaged(work[4]), unmanaged(work[5])
-    z, u, ua, rho, ubar, s = (unmanaged(work[6]), unmanaged(work[7]), unmanaged(work[8]), unmanaged(work[9]),
-                              unmanaged(work[10]), unmanaged(work[11]))
-    e_true, eps_now, x_buffer, f_buffer = unmanaged(work[12]), unmanaged(work[13]), unmanaged(work[14]), unmanaged(work[15])
-    error, yd, fuzzy_inputs = unmanaged(work[16]), unmanaged(work[17]), unmanaged(work[18])
-    memberships, w, variables, stack = unmanaged(work[19]), unmanaged(work[20]), unmanaged(work[21]), unmanaged(work[22])
-    actuator_latch, sensor_latch = unmanaged(work[23]), unmanaged(work[24])
+    Z, Theta, Zs = unmanaged(work[0]), unmanaged(work[1]), unmanaged(work[2])
+    dZ, W, S = unmanaged(work[3]), unmanaged(work[4]), unmanaged(work[5])
+    z, u, ua, rho, ubar = (unmanaged(work[6]), unmanaged(work[7]), unmanaged(work[8]), unmanaged(work[9]),
+                           unmanaged(work[10]))
+    e_true, eps_now, x_buffer, f_buffer = unmanaged(work[11]), unmanaged(work[12]), unmanaged(work[13]), unmanaged(work[14])
+    error, yd, fuzzy_inputs = unmanaged(work[15]), unmanaged(work[16]), unmanaged(work[17])
+    memberships, variables, stack = unmanaged(work[18]), unmanaged(work[19]), unmanaged(work[20])
+    actuator_latch, sensor_latch = unmanaged(work[21]), unmanaged(work[22])
+    lower, upper = unmanaged(work[23]), unmanaged(work[24])
+    clip_bounds(centers, widths, n_sets, lower, upper)
 
     n = x_buffer.shape[0]
     q = orders.shape[0]
@@ -329,6 +357,8 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
     size = Z.shape[0]
     # sampled mode integrates plant and filter by RK4, the adaptive states by Euler
     n_rk = size if mode == CONTINUOUS else n + q * nf
+    rk4_weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
+    euler_weights = (dt, 0.0, 0.0, 0.0)
 
     for k in range(steps + 1):
         t = k * dt
@@ -336,17 +366,21 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
         for stage in range(4 if mode == CONTINUOUS else 1):
             h = RK4_NODES[stage] * dt
             ts = t + h
-            _rk4_stage_state(Z, Theta, dZ, dTheta, stage, h, size, True, Zs, Theta_s)
+            if stage == 0:  # the sample itself
+                Zc = Z
+            else:
+                _rk4_stage_state(Z, dZ, stage, h, size, Zs)
+                Zc = Zs
             latch = stage == 0  # stuck faults latch at the sample itself
-            _measure(ts, t, k, Zs, n, sensor_target, sensor_kind, sensor_start, sensor_end, sensor_value,
+            _measure(ts, t, k, Zc, n, sensor_target, sensor_kind, sensor_start, sensor_end, sensor_value,
                      sensor_noise, measurement_noise, sensor_latch, latch, z)
-            _control_law(ts, stage, z, Zs, Theta_s, dZ, dTheta, orders, offsets, reference, p_last,
-                         gains, sources, n_inputs, n_sets, centers, widths, shared_basis, filter_offset,
-                         nf, eps_offset, sigma_offset, fuzzy_inputs, memberships, w, error, u, s)
-            _apply_actuator_faults(ts, t, Zs, n, u, fault_target, fault_start, fault_end, fault_rho,
+            _control_law(ts, stage, h, z, Zc, Theta, W, S, dZ, orders, offsets, reference, p_last, gains,
+                         sources, n_inputs, n_sets, centers, widths, lower, upper, shared_basis,
+                         filter_offset, nf, eps_offset, sigma_offset, fuzzy_inputs, memberships, error, u)
+            _apply_actuator_faults(ts, t, Zc, n, u, fault_target, fault_start, fault_end, fault_rho,
                                    fault_ubar, fault_stuck, ops, args, bounds, actuator_latch, latch,
                                    variables, stack, rho, ubar, ua)
-            _plant_and_filter(ts, k, stage, Zs, n, plant_f, plant_params, orders, offsets, ua, u,
+            _plant_and_filter(ts, k, stage, Zc, n, plant_f, plant_params, orders, offsets, ua, u,
                               disturbance, filter_offset, filter_den, x_buffer, f_buffer, dZ)
             if stage == 0:  # the sample: check, measure, log
                 for i in range(q):
@@ -365,7 +399,7 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
                         log_u[row, i] = u[i]
                         log_ua[row, i] = ua[i]
                         log_uf[row, i] = Z[filter_offset + i * nf]
-                        log_s[row, i] = s[i]
+                        log_s[row, i] = S[0, i]
                         log_eps[row, i] = Z[eps_offset + i]
                         log_sigma[row, i] = Z[sigma_offset + i]
                         norm = 0.0
@@ -376,26 +410,25 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
                     return steps + 1
 
         if mode == CONTINUOUS:
-            _rk4_update(Z, Theta, dZ, dTheta, dt, size, True)
+            _rk4_update(Z, dZ, dt, size)
+            _theta_update(Theta, W, S, gains, shared_basis, rk4_weights)
         else:
             # zero-order hold of u; adaptive laws (16)-(18) by forward Euler from the sample's rates
             for r in range(n_rk, size):
                 Z[r] += dt * dZ[0, r]
-            for i in range(q):
-                for r in range(Theta.shape[1]):
-                    Theta[i, r] += dt * dTheta[0, i, r]
+            _theta_update(Theta, W, S, gains, shared_basis, euler_weights)
             h_sub = dt / substeps
             for sub in range(substeps):
                 for stage in range(4):
                     h = RK4_NODES[stage] * h_sub
                     ts = t + sub * h_sub + h
-                    _rk4_stage_state(Z, Theta, dZ, dTheta, stage, h, n_rk, False, Zs, Theta_s)
+                    _rk4_stage_state(Z, dZ, stage, h, n_rk, Zs)
                     _apply_actuator_faults(ts, t, Zs, n, u, fault_target, fault_start, fault_end, fault_rho,
                                            fault_ubar, fault_stuck, ops, args, bounds, actuator_latch,
                                            False, variables, stack, rho, ubar, ua)
                     _plant_and_filter(ts, k, stage, Zs, n, plant_f, plant_params, orders, offsets, ua,
                                       u, disturbance, filter_offset, filter_den, x_buffer, f_buffer, dZ)
-                _rk4_update(Z, Theta, dZ, dTheta, h_sub, n_rk, False)
+                _rk4_update(Z, dZ, h_sub, n_rk)
 
         # divergence: theta, eps_hat and sigma enter u, which is checked at every sample
         for j in range(n):
