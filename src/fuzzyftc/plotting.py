@@ -92,7 +92,8 @@ def plot_result(result, path=None, title=None, dpi=110):
     sc = result.scenario
     fig.suptitle(title or f"{sc.name}: {sc.description}" + (f"  (DIVERGED at t = {result.diverged_at:g} s)"
                                                             if result.diverged else ""), fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    # fixed margins: tight_layout would draw the whole figure once more just to measure it
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.06, hspace=0.32, wspace=0.22)
     if path is not None:
         fig.savefig(path, dpi=dpi)
         plt.close(fig)

@@ -3,8 +3,10 @@
     H_L(s) = a_0 / (s^n + a_(n-1) s^(n-1) + ... + a_1 s + a_0)                 (Fig. 1)
 
 with the Butterworth denominator for order ``n`` and cutoff ``omega_c``; for ``n = 2`` and
-``omega_c = 1 rad/s`` this is eq. (40), ``1 / (s^2 + 1.414 s + 1)``. The coefficients come from
-``scipy.signal.butter(n, omega_c, analog=True)``; the tests check them against Table 2.
+``omega_c = 1 rad/s`` this is eq. (40), ``1 / (s^2 + 1.414 s + 1)``. The denominator is the
+polynomial whose roots are the Butterworth poles ``omega_c exp(i pi (2k + n - 1) / (2n))``,
+``k = 1..n``, on the left half of the circle of radius ``omega_c``; the tests check it against
+Table 2 and against ``scipy.signal.butter(n, omega_c, analog=True)``.
 
 The filter runs inside the closed loop as a state-space block in controllable companion form,
 its states being the filtered control and its derivatives, ``z = [u_f, u_f', ..., u_f^(n-1)]``::
@@ -21,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 ORDERS = (1, 2, 3, 4, 5)  # Table 2 gives orders 2-5; order 1 is 1/(s/omega_c + 1)
 
@@ -39,10 +40,16 @@ class ButterworthFilter:
         if not (self.cutoff > 0 and np.isfinite(self.cutoff)):
             raise ValueError(f"filter cutoff must be finite and > 0 rad/s, got {self.cutoff}")
 
+    def poles(self) -> np.ndarray:
+        """The ``n`` Butterworth poles ``omega_c exp(i pi (2k + n - 1) / (2n))``, ``k = 1..n``."""
+        n = self.order
+        k = np.arange(1, n + 1)
+        return self.cutoff * np.exp(1j * np.pi * (2 * k + n - 1) / (2 * n))
+
     def transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(num, den)`` of ``H_L(s)``, highest power first, ``den[0] = 1``."""
-        num, den = signal.butter(self.order, self.cutoff, btype="low", analog=True)
-        return np.atleast_1d(num).astype(float), np.asarray(den, dtype=float)
+        """``(num, den)`` of ``H_L(s)``, highest power first, ``den[0] = 1`` and ``num = a_0``."""
+        den = np.poly(self.poles()).real  # the poles come in conjugate pairs: real coefficients
+        return np.array([den[-1]]), den
 
     def denominator(self) -> np.ndarray:
         """``[a_0, a_1, ..., a_(n-1)]``: the denominator's coefficients, lowest power first."""
@@ -64,6 +71,8 @@ class ButterworthFilter:
 
     def frequency_response(self, omega) -> np.ndarray:
         """``H_L(j omega)`` at the angular frequencies ``omega`` (rad/s)."""
+        from scipy import signal
+
         num, den = self.transfer_function()
         _, h = signal.freqs(num, den, worN=np.atleast_1d(np.asarray(omega, dtype=float)))
         return h

@@ -1,6 +1,6 @@
 """Plants in the paper's form (1): the built-in ones and a registry for users' own."""
 
-from .base import PLANT_FUNCTION_TYPE, PLANT_SIGNATURE, Plant, plant_dynamics
+from .base import PLANT_FUNCTION_TYPE, PLANT_SIGNATURE, Plant, PlantDynamics, plant_dynamics
 from .single_pendulum import SINGLE_PENDULUM
 from .two_pendulums import TWO_PENDULUMS
 
@@ -30,6 +30,6 @@ register_plant(TWO_PENDULUMS)
 register_plant(SINGLE_PENDULUM)
 
 __all__ = [
-    "PLANT_FUNCTION_TYPE", "PLANT_SIGNATURE", "Plant", "plant_dynamics", "register_plant",
+    "PLANT_FUNCTION_TYPE", "PLANT_SIGNATURE", "Plant", "PlantDynamics", "plant_dynamics", "register_plant",
     "get_plant", "plant_names", "TWO_PENDULUMS", "SINGLE_PENDULUM",
 ]

@@ -41,8 +41,39 @@ PLANT_SIGNATURE = types.void(
 PLANT_FUNCTION_TYPE = types.FunctionType(PLANT_SIGNATURE)
 
 
+class PlantDynamics:
+    """A plant's ``f(t, x, u, params, out)``, compiled to a Numba ``cfunc`` on first use.
+
+    Compiling (or loading from the disk cache) lazily keeps ``import fuzzyftc`` fast: only the
+    plants a run uses are ever compiled. Calling the object from Python runs the compiled code.
+    """
+
+    def __init__(self, function: Callable, cache: bool = True):
+        self.py_func = function
+        self.cache = cache
+        self._cfunc = None
+        self.__doc__ = function.__doc__
+        self.__name__ = getattr(function, "__name__", "dynamics")
+
+    @property
+    def cfunc(self):
+        """The compiled callback (Numba ``cfunc`` of ``PLANT_SIGNATURE``)."""
+        if self._cfunc is None:
+            if self.cache:
+                try:
+                    self._cfunc = numba.cfunc(PLANT_SIGNATURE, cache=True)(self.py_func)
+                except RuntimeError:  # "no locator available": defined in a REPL or with python -c
+                    self._cfunc = None
+            if self._cfunc is None:
+                self._cfunc = numba.cfunc(PLANT_SIGNATURE)(self.py_func)
+        return self._cfunc
+
+    def __call__(self, t, x, u, params, out):
+        return self.cfunc(t, x, u, params, out)
+
+
 def plant_dynamics(function: Callable | None = None, *, cache: bool = True):
-    """Compile ``f(t, x, u, params, out)`` for the engine (a Numba ``cfunc`` of ``PLANT_SIGNATURE``).
+    """Mark ``f(t, x, u, params, out)`` as a plant's dynamics for the engine.
 
     Parameters
     ----------
@@ -51,15 +82,15 @@ def plant_dynamics(function: Callable | None = None, *, cache: bool = True):
     cache : bool
         Cache the machine code on disk next to the defining module (default True). A function
         defined interactively (no source file to cache beside) is compiled without a cache.
+
+    Returns
+    -------
+    PlantDynamics
+        Compiled to a Numba ``cfunc`` of ``PLANT_SIGNATURE`` at first use.
     """
 
     def wrap(fn):
-        if cache:
-            try:
-                return numba.cfunc(PLANT_SIGNATURE, cache=True)(fn)
-            except RuntimeError:  # "no locator available": defined in a REPL or with python -c
-                pass
-        return numba.cfunc(PLANT_SIGNATURE)(fn)
+        return PlantDynamics(fn, cache=cache)
 
     return wrap if function is None else wrap(function)
 
@@ -74,8 +105,9 @@ class Plant:
         Name used in scenario files (``plant.name``).
     orders : tuple of int
         ``n_i`` of every subsystem; the state has ``sum(orders)`` entries.
-    dynamics : numba cfunc
-        ``f(t, x, u, params, out)`` from :func:`plant_dynamics`.
+    dynamics : PlantDynamics
+        ``f(t, x, u, params, out)`` from :func:`plant_dynamics` (or an already compiled Numba
+        ``cfunc`` of ``PLANT_SIGNATURE``).
     defaults : dict
         Default parameters, ``name -> float`` (or ``name -> str`` for a choice, see ``choices``).
     choices : dict
@@ -120,6 +152,11 @@ class Plant:
         for key, allowed in self.choices.items():
             if self.defaults.get(key) not in allowed:
                 raise ValueError(f"plant {self.name!r}: default of {key!r} must be one of {allowed}")
+
+    @property
+    def compiled_dynamics(self):
+        """The dynamics as the kernel takes them (a Numba ``cfunc``)."""
+        return self.dynamics.cfunc if isinstance(self.dynamics, PlantDynamics) else self.dynamics
 
     @property
     def q(self) -> int:

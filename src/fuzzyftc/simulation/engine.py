@@ -199,7 +199,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     Theta0 = np.full((q, int(n_rules[0])), ctrl.theta0)
     sim = (float(scenario.sim.dt), int(steps), MODES.index(scenario.sim.mode), int(scenario.sim.substeps),
            float(scenario.sim.divergence_bound))
-    args = (plant.dynamics, params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
+    args = (plant.compiled_dynamics, params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
             filter_den, actuator_args, table.arrays(), sensor_args, disturbance, measurement_noise, Z0,
             Theta0, sim)
     fault_time = scenario.metrics.fault_time
