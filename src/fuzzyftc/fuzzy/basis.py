@@ -61,15 +61,15 @@ def clip_bounds(centers, widths, n_sets, lower, upper):
 
 
 @numba.njit(cache=True, inline="always")
-def normalized_memberships(z, n_inputs, centers, widths, n_sets, lower, upper, system, out):
+def normalized_memberships(z, n_inputs, centers, inverse_widths, n_sets, lower, upper, system, out):
     """Per-input normalised memberships ``mu_jl / sum_l mu_jl``, finite for any finite ``z``.
 
     Parameters
     ----------
     z : (d_max,) float array
         Inputs of the fuzzy system; the first ``n_inputs`` are used.
-    centers, widths : (systems, d_max, m_max) float arrays
-        Centres and widths of the sets of every input of every fuzzy system (padded).
+    centers, inverse_widths : (systems, d_max, m_max) float arrays
+        Centres and ``1 / width`` of the sets of every input of every fuzzy system (padded).
     n_sets : (systems, d_max) int array
         Number of sets of every input.
     lower, upper : (systems, d_max) float arrays
@@ -86,7 +86,7 @@ def normalized_memberships(z, n_inputs, centers, widths, n_sets, lower, upper, s
         zj = min(max(z[j], lower[system, j]), upper[system, j])
         d_min = math.inf
         for l in range(m):
-            d = abs((zj - centers[system, j, l]) / widths[system, j, l])
+            d = abs((zj - centers[system, j, l]) * inverse_widths[system, j, l])
             out[j, l] = d
             if d < d_min:
                 d_min = d
@@ -97,32 +97,40 @@ def normalized_memberships(z, n_inputs, centers, widths, n_sets, lower, upper, s
             shifted = -0.5 * (d - d_min) * (d + d_min)
             out[j, l] = math.exp(shifted)
             total += out[j, l]
+        inverse_total = 1.0 / total
         for l in range(m):
-            out[j, l] /= total
+            out[j, l] *= inverse_total
 
 
 @numba.njit(cache=True, inline="always")
-def firing_strengths(memberships, n_inputs, n_sets, system, w):
+def firing_strengths(memberships, n_inputs, n_sets, system, scratch, w):
     """Normalised firing strengths ``w`` (10) from per-input normalised memberships.
 
     Rule ``k`` enumerates the set indices ``(l_1, ..., l_d)`` with the *first* input varying
     fastest (Fortran order): ``k = l_1 + m_1 (l_2 + m_2 (l_3 + ...))``, so ``theta`` reshaped to
     ``(m_1, ..., m_d)`` in Fortran order is indexed by the sets. The product t-norm is built as a
-    chain of outer products, input by input, in place: block ``l`` of the new vector is the old
-    vector times ``mu_jl``. Each block is a long contiguous loop that vectorises; the count is
-    ``m_1 + m_1 m_2 + ... + N`` products for ``N`` rules and no integer division per rule.
+    chain of outer products, input by input: block ``l`` of the next vector is the current one
+    times ``mu_jl``; ``m_1 + m_1 m_2 + ... + N`` products for ``N`` rules and no integer division
+    per rule. All inputs but the last expand in place in ``scratch``; the last, which makes most
+    of the products, writes ``w`` from ``scratch`` in long contiguous loops that vectorise.
     """
-    w[0] = 1.0
+    scratch[0] = 1.0
     size = 1
-    for j in range(n_inputs):
+    for j in range(n_inputs - 1):
         m = n_sets[system, j]
         for l in range(m - 1, -1, -1):  # block 0 overwrites the old vector itself, so it goes last
             mu = memberships[j, l]
             # unsigned offsets: no negative-index wraparound, so the loop vectorises
             base = numba.uint64(l * size)
             for a in range(numba.uint64(size)):
-                w[base + a] = w[a] * mu
+                scratch[base + a] = scratch[a] * mu
         size *= m
+    last = n_inputs - 1
+    for l in range(n_sets[system, last]):
+        mu = memberships[last, l]
+        base = numba.uint64(l * size)
+        for a in range(numba.uint64(size)):
+            w[base + a] = scratch[a] * mu
 
 
 @dataclass(frozen=True)
@@ -181,9 +189,9 @@ class FuzzyBasis:
         n_sets = self.n_sets[None, :]
         lower, upper = np.empty((1, self.n_inputs)), np.empty((1, self.n_inputs))
         clip_bounds(c[None], s[None], n_sets, lower, upper)
-        normalized_memberships(z, self.n_inputs, c[None], s[None], n_sets, lower, upper, 0, mem)
+        normalized_memberships(z, self.n_inputs, c[None], 1.0 / s[None], n_sets, lower, upper, 0, mem)
         w = np.empty(self.n_rules)
-        firing_strengths(mem, self.n_inputs, n_sets, 0, w)
+        firing_strengths(mem, self.n_inputs, n_sets, 0, np.empty(self.n_rules), w)
         return w
 
     def evaluate_direct(self, z) -> np.ndarray:

@@ -97,8 +97,8 @@ def _measure(t, t_step, k, Zs, n, target, kind, start, end, value, unit_noise, m
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
 def _control_law(t, stage, h, z, Zs, Theta, W, S, dZ, orders, offsets, reference, p_last, gains,
-                 sources, n_inputs, n_sets, centers, widths, lower, upper, shared_basis, filter_offset,
-                 filter_order, eps_offset, sigma_offset, fuzzy_inputs, memberships, error, u):
+                 basis, shared_basis, filter_offset, filter_order, eps_offset, sigma_offset,
+                 fuzzy_inputs, memberships, scratch, error, u):
     """DAFFTTC for every subsystem at RK4 stage ``stage`` (node ``h`` after the sample): the
     control ``u`` (14)-(15), the rates of ``eps_hat`` and ``sigma`` (17)-(18) into ``dZ``, and the
     basis ``W[stage]`` and sliding variables ``S[stage]`` that define the rate of ``theta`` (16).
@@ -110,6 +110,7 @@ def _control_law(t, stage, h, z, Zs, Theta, W, S, dZ, orders, offsets, reference
     ``shared_basis`` (every subsystem has the same fuzzy inputs and sets, as in the paper) the
     firing strengths and ``w^T w_(stage-1)`` are computed once and serve every subsystem.
     """
+    sources, n_inputs, n_sets, centers, inverse_widths, lower, upper = basis  # unmanaged views: free
     n_rules = Theta.shape[1]
     overlap = 0.0
     for i in range(orders.shape[0]):
@@ -126,17 +127,21 @@ def _control_law(t, stage, h, z, Zs, Theta, W, S, dZ, orders, offsets, reference
             for j in range(d):  # fuzzy inputs: measured states, or the filtered control u_fi (A4)
                 src = sources[i, j]
                 fuzzy_inputs[j] = z[src] if src >= 0 else Zs[filter_offset + i * filter_order]
-            normalized_memberships(fuzzy_inputs, d, centers, widths, n_sets, lower, upper, i, memberships)
-            firing_strengths(memberships, d, n_sets, i, w)  # w_i(x), eq. (10)
-            if stage > 0:
-                w_previous = W[stage - 1, b]
-                overlap = 0.0
-                for r in range(n_rules):
-                    overlap += w[r] * w_previous[r]
+            normalized_memberships(fuzzy_inputs, d, centers, inverse_widths, n_sets, lower, upper, i,
+                                   memberships)
+            firing_strengths(memberships, d, n_sets, i, scratch, w)  # w_i(x), eq. (10)
         theta = Theta[i]
         fuzzy_output = 0.0
-        for r in range(n_rules):
-            fuzzy_output += w[r] * theta[r]  # w_i^T theta_i, eq. (9), at the sample's theta
+        if stage > 0 and (i == 0 or not shared_basis):
+            # w^T theta and w^T w_(stage-1) in one pass over w
+            w_previous = W[stage - 1, b]
+            overlap = 0.0
+            for r in range(n_rules):
+                fuzzy_output += w[r] * theta[r]  # w_i^T theta_i, eq. (9), at the sample's theta
+                overlap += w[r] * w_previous[r]
+        else:
+            for r in range(n_rules):
+                fuzzy_output += w[r] * theta[r]
         if stage > 0:  # ... plus the RK4 stage increment of theta, h gamma s_(stage-1) w_(stage-1)
             fuzzy_output += h * gains[i, GAMMA] * S[stage - 1, i] * overlap
         S[stage, i] = s
@@ -307,6 +312,7 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
         np.zeros((fuzzy[3].shape[1], fuzzy[3].shape[2])), np.zeros(1 + n + q), np.zeros(MAX_STACK),
         np.full((actuator[0].shape[0], q), np.nan), np.full(sensor[0].shape[0], np.nan),  # stuck latches
         np.zeros(fuzzy[2].shape), np.zeros(fuzzy[2].shape),  # clip bounds of the fuzzy inputs
+        1.0 / fuzzy[4], np.zeros(Theta0.shape[1]),  # inverse widths; scratch of the firing strengths
     )
     # the work arrays stay alive until _integrate returns: its unmanaged views are safe
     return _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
@@ -346,7 +352,10 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
     memberships, variables, stack = unmanaged(work[18]), unmanaged(work[19]), unmanaged(work[20])
     actuator_latch, sensor_latch = unmanaged(work[21]), unmanaged(work[22])
     lower, upper = unmanaged(work[23]), unmanaged(work[24])
+    inverse_widths, scratch = unmanaged(work[25]), unmanaged(work[26])
     clip_bounds(centers, widths, n_sets, lower, upper)
+    # (Python compiles a call of more than 30 arguments to f(*args), which Numba cannot inline)
+    basis = (sources, n_inputs, n_sets, centers, inverse_widths, lower, upper)
 
     n = x_buffer.shape[0]
     q = orders.shape[0]
@@ -375,8 +384,8 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
             _measure(ts, t, k, Zc, n, sensor_target, sensor_kind, sensor_start, sensor_end, sensor_value,
                      sensor_noise, measurement_noise, sensor_latch, latch, z)
             _control_law(ts, stage, h, z, Zc, Theta, W, S, dZ, orders, offsets, reference, p_last, gains,
-                         sources, n_inputs, n_sets, centers, widths, lower, upper, shared_basis,
-                         filter_offset, nf, eps_offset, sigma_offset, fuzzy_inputs, memberships, error, u)
+                         basis, shared_basis, filter_offset, nf, eps_offset, sigma_offset, fuzzy_inputs,
+                         memberships, scratch, error, u)
             _apply_actuator_faults(ts, t, Zc, n, u, fault_target, fault_start, fault_end, fault_rho,
                                    fault_ubar, fault_stuck, ops, args, bounds, actuator_latch, latch,
                                    variables, stack, rho, ubar, ua)

@@ -70,7 +70,7 @@ class SimulationResult:
     def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs) -> "SimulationResult":
         dt = compiled.scenario.sim.dt
         rows = (n_valid - 1) // log_every + 1 if n_valid else 0
-        t = np.arange(rows) * (log_every * dt)
+        t = (np.arange(rows) * log_every) * dt  # t_k = k dt, as the kernel computes it
         data = {name: arr[:rows] if rows < arr.shape[0] else arr for name, arr in zip(LOG_FIELDS, logs)}
         dist = compiled.disturbance
         kept = np.arange(rows) * log_every

@@ -1,0 +1,131 @@
+"""simulate_batch: entries identical to single runs in every keep mode; streaming metrics against
+their formulas computed independently with NumPy from the full trajectory."""
+
+import math
+
+import numpy as np
+import pytest
+
+import fuzzyftc
+
+FIELDS = ("x", "z", "u", "ua", "uf", "s", "eps_hat", "sigma", "theta_norm", "yd", "disturbance")
+
+
+def scenarios():
+    base = "paper-case3"
+    return [
+        fuzzyftc.load_scenario(base, {"sim.T": 6.0, "seed": 1}),
+        fuzzyftc.load_scenario(base, {"sim.T": 6.0, "seed": 7, "faults.0.value": 1.5}),
+        fuzzyftc.load_scenario(base, {"sim.T": 6.0, "controller.gamma": 3.0, "faults.1.start": 4.0}),
+        fuzzyftc.load_scenario(base, {"sim.T": 6.0, "controller.robust_term": "tanh", "plant.x0": [0.1, 0.0, -0.2, 0.0]}),
+        fuzzyftc.load_scenario("paper-case1", {"sim.T": 6.0, "sim.mode": "sampled", "sim.substeps": 2}),
+    ]
+
+
+@pytest.fixture(scope="module")
+def singles():
+    return [fuzzyftc.simulate(sc) for sc in scenarios()]
+
+
+def test_full_batch_entries_are_bit_identical_to_single_runs(singles):
+    batch = fuzzyftc.simulate_batch(scenarios(), keep="full", workers=2)
+    assert len(batch) == len(singles)
+    for one, entry in zip(singles, batch):
+        for name in FIELDS:
+            assert np.array_equal(getattr(one, name), getattr(entry, name)), name
+        assert entry.metrics() == one.metrics()
+
+
+def test_decimated_batch_keeps_every_dth_sample_and_all_metrics(singles):
+    batch = fuzzyftc.simulate_batch(scenarios(), keep="decimated", decimate=7, workers=2)
+    for one, entry in zip(singles, batch):
+        assert np.array_equal(entry.t, one.t[::7])
+        for name in FIELDS:
+            assert np.array_equal(getattr(entry, name), getattr(one, name)[::7]), name
+        assert entry.metrics() == one.metrics()  # metrics use every sample, not the kept ones
+        assert len(entry.to_pandas()) == len(one.t[::7])
+
+
+def test_metrics_only_batch_equals_single_metrics(singles):
+    batch = fuzzyftc.simulate_batch(scenarios(), keep="metrics", workers=2)
+    for one, entry in zip(singles, batch):
+        assert isinstance(entry, fuzzyftc.RunSummary)
+        assert entry.metrics() == one.metrics()
+    frame = fuzzyftc.metrics_frame(batch)
+    assert len(frame) == len(batch)
+    assert np.allclose(frame["y1.rmse"], [r.metrics()["outputs"]["y1"]["rmse"] for r in singles], rtol=0, atol=0)
+
+
+def test_batch_progress_and_bad_arguments():
+    calls = []
+    fuzzyftc.simulate_batch(scenarios()[:2], keep="metrics", progress=calls.append)
+    assert calls == [1, 1]
+    with pytest.raises(ValueError, match="keep = 'all'.*'full', 'decimated', 'metrics'"):
+        fuzzyftc.simulate_batch(scenarios()[:1], keep="all")
+    with pytest.raises(ValueError, match="decimate = 0"):
+        fuzzyftc.simulate_batch(scenarios()[:1], keep="decimated", decimate=0)
+    assert fuzzyftc.simulate_batch([], keep="metrics") == []
+
+
+def test_diverging_entry_is_marked_in_every_mode():
+    sc = fuzzyftc.load_scenario("paper-case3", {"sim.divergence_bound": 0.8})
+    one = fuzzyftc.simulate(sc)
+    summary = fuzzyftc.simulate_batch([sc], keep="metrics")[0]
+    assert one.diverged and summary.diverged and summary.diverged_at == one.diverged_at
+    assert summary.metrics() == one.metrics() and summary.metrics()["bounded"] is False
+
+
+# --- streaming metrics against NumPy formulas written out from the trajectory -----------------
+
+def numpy_metrics(result):
+    t, e, u, ua = result.t, result.error, result.u, result.ua
+    sc = result.scenario
+    tf, band = sc.metrics.fault_time, sc.metrics.band
+    out = {}
+    for i in range(e.shape[1]):
+        ei = e[:, i]
+        after = t >= tf
+        outside = np.flatnonzero(after & (np.abs(ei) >= band))
+        if outside.size == 0:
+            recovery = 0.0
+        elif outside[-1] == t.size - 1:
+            recovery = math.inf
+        else:
+            recovery = t[outside[-1] + 1] - tf
+        out[f"y{i + 1}"] = {
+            "rmse": np.sqrt(np.mean(ei**2)),
+            "rmse_before_fault": np.sqrt(np.mean(ei[t < tf] ** 2)),
+            "rmse_after_fault": np.sqrt(np.mean(ei[after] ** 2)),
+            "rmse_last_quarter": np.sqrt(np.mean(ei[t >= 0.75 * sc.sim.T] ** 2)),
+            "peak_after_fault": np.max(np.abs(ei[after])),
+            "max_abs_error": np.max(np.abs(ei)),
+            "recovery_time": recovery,
+            "iae": np.trapezoid(np.abs(ei), t),
+        }
+        out[f"u{i + 1}"] = {
+            "u_peak": np.max(np.abs(u[:, i])), "ua_peak": np.max(np.abs(ua[:, i])),
+            "u_rms": np.sqrt(np.mean(u[:, i] ** 2)),
+            "chattering": np.sum(np.abs(np.diff(u[:, i]))) / (t[-1] - t[0]),
+            "u_peak_after_fault": np.max(np.abs(u[after, i])),
+            "eps_hat_final": result.eps_hat[-1, i],
+        }
+    return out
+
+
+@pytest.mark.parametrize("case,overrides", [("paper-case2", {}), ("paper-case3", {"sim.T": 11.0}),
+                                            ("paper-case3", {"controller.robust_term": "tanh", "metrics.band": 0.3})])
+def test_streaming_metrics_match_numpy_formulas(case, overrides):
+    result = fuzzyftc.simulate(fuzzyftc.load_scenario(case, overrides))
+    m = result.metrics()
+    expected = numpy_metrics(result)
+    for name, values in expected.items():
+        group = m["outputs"] if name.startswith("y") else m["inputs"]
+        for key, value in values.items():
+            measured = group[name][key]
+            if math.isinf(value):
+                assert math.isinf(measured), (name, key)
+            else:
+                assert math.isclose(measured, value, rel_tol=1e-12, abs_tol=1e-14), (name, key, measured, value)
+    # the band case recovers: a finite recovery time that the formula confirms
+    if overrides.get("metrics.band") == 0.3:
+        assert any(math.isfinite(m["outputs"][y]["recovery_time"]) for y in ("y1", "y2"))
