@@ -83,8 +83,21 @@ def _exp_rate(n_iter):
     return total
 
 
+def cpu_hz() -> float:
+    """Clock frequency from /proc/cpuinfo (Linux), else nan."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("cpu MHz"):
+                return float(line.split(":")[1]) * 1e6
+    except OSError:
+        pass
+    return math.nan
+
+
 def machine_rates() -> dict:
-    """Measured on one core: FMA peak (flop/s), L1 dot-product rate (flop/s), seconds per exp."""
+    """On one core: the theoretical FMA peak of the 256-bit vectors Numba emits here (2 FMA units x
+    4 lanes x 2 flops per cycle), and measured: an array FMA loop, an L1-resident dot product of
+    625 terms (the kernel's dominant operation), and the cost of one ``math.exp``."""
     _fma_peak(10), _dot_rate(10, np.ones(RULES), np.ones(RULES)), _exp_rate(10)
     n = 2_000_000
     t0 = time.perf_counter(); _fma_peak(n); fma = 2 * 64 * n / (time.perf_counter() - t0)
@@ -93,7 +106,8 @@ def machine_rates() -> dict:
     t0 = time.perf_counter(); _dot_rate(n, w, th); dot = 2 * RULES * n / (time.perf_counter() - t0)
     n = 10_000_000
     t0 = time.perf_counter(); _exp_rate(n); exp_s = (time.perf_counter() - t0) / n
-    return {"fma_flops_per_s": fma, "dot_flops_per_s": dot, "exp_seconds": exp_s}
+    return {"theoretical_fma_flops_per_s": 16 * cpu_hz(), "fma_flops_per_s": fma, "dot_flops_per_s": dot,
+            "exp_seconds": exp_s}
 
 
 def best_of(fn, repeats):
@@ -109,14 +123,21 @@ def main(quick: bool = False) -> dict:
     scenario = fuzzyftc.load_scenario("paper-case3")
     fuzzyftc.simulate(scenario)  # compile or load the kernel
     compiled = compile_scenario(scenario)
-    t_sim, t_sim_median = best_of(lambda: fuzzyftc.simulate(scenario), 20)
-    t_kernel, _ = best_of(lambda: run_compiled(compiled, 0), 20)
+    # interleaved, best of 20: the machine is shared, and a quiet moment should count for both
+    sims, kernels = [], []
+    for _ in range(20):
+        sims.append(best_of(lambda: fuzzyftc.simulate(scenario), 1)[0])
+        kernels.append(best_of(lambda: run_compiled(compiled, 0), 1)[0])
+    t_sim, t_sim_median, t_kernel = min(sims), float(np.median(sims)), min(kernels)
     result = fuzzyftc.simulate(scenario)
 
     horizon = 2.0 if quick else scenario.sim.T
-    t0 = time.perf_counter()
-    _, x_np, _, _ = numpy_loop.simulate_preset("paper-case3", T=horizon)
-    t_numpy = (time.perf_counter() - t0) * scenario.sim.T / horizon
+    numpy_times = []
+    for _ in range(1 if quick else 3):  # best of three, as for fuzzyftc: the machine is shared
+        t0 = time.perf_counter()
+        _, x_np, _, _ = numpy_loop.simulate_preset("paper-case3", T=horizon)
+        numpy_times.append(time.perf_counter() - t0)
+    t_numpy = min(numpy_times) * scenario.sim.T / horizon
     diff = float(np.max(np.abs(x_np - result.x[: x_np.shape[0]])))
 
     pc_horizon = 1.0 if quick else scenario.sim.T
@@ -127,6 +148,7 @@ def main(quick: bool = False) -> dict:
     rates = machine_rates()
     steps = scenario.sim.steps
     flops = FLOPS_PER_STEP * steps
+    limit_theoretical = flops / rates["theoretical_fma_flops_per_s"]
     limit_fma = flops / rates["fma_flops_per_s"]
     limit_roofline = flops / rates["dot_flops_per_s"] + TRANSCENDENTALS_PER_STEP * steps * rates["exp_seconds"]
     out = {
@@ -137,7 +159,8 @@ def main(quick: bool = False) -> dict:
         "numpy_loop_s": t_numpy, "numpy_loop_horizon_s": horizon, "numpy_max_state_difference": diff,
         "python_control_s": t_pc, "python_control_horizon_s": pc_horizon,
         "speedup_vs_numpy": t_numpy / t_sim, "speedup_vs_python_control": t_pc / t_sim,
-        "limit_fma_s": limit_fma, "limit_roofline_s": limit_roofline,
+        "limit_theoretical_s": limit_theoretical, "limit_fma_s": limit_fma, "limit_roofline_s": limit_roofline,
+        "kernel_over_theoretical_limit": t_kernel / limit_theoretical,
         "kernel_over_fma_limit": t_kernel / limit_fma, "kernel_over_roofline_limit": t_kernel / limit_roofline,
     }
     rows = [
@@ -146,7 +169,9 @@ def main(quick: bool = False) -> dict:
         (f"NumPy loop{' (scaled from %g s)' % horizon if quick else ''}", t_numpy, f"{t_numpy / t_sim:.0f}x slower"),
         (f"python-control input_output_response{' (scaled from %g s)' % pc_horizon if quick else ''}", t_pc,
          f"{t_pc / t_sim:.0f}x slower"),
-        ("arithmetic limit: flops at FMA peak", limit_fma, f"kernel at {t_kernel / limit_fma:.1f}x"),
+        ("arithmetic limit: flops at the theoretical FMA peak", limit_theoretical,
+         f"kernel at {t_kernel / limit_theoretical:.1f}x"),
+        ("arithmetic limit: flops at the measured array-FMA rate", limit_fma, f"kernel at {t_kernel / limit_fma:.1f}x"),
         ("arithmetic limit: L1 dot-product rate + exp", limit_roofline, f"kernel at {t_kernel / limit_roofline:.1f}x"),
     ]
     print(f"paper-case3, {steps} steps of dt = {scenario.sim.dt}; {FLOPS_PER_STEP} flops and "
@@ -155,7 +180,8 @@ def main(quick: bool = False) -> dict:
     for name, seconds, note in rows:
         print(f"{name:58s} {seconds * 1e3:12.2f}   {note}")
     print(f"max |x_numpy - x_fuzzyftc| = {diff:.2e}")
-    print(f"machine: FMA {rates['fma_flops_per_s'] / 1e9:.1f} GFLOP/s, dot {rates['dot_flops_per_s'] / 1e9:.1f} GFLOP/s, "
+    print(f"machine: theoretical FMA peak {rates['theoretical_fma_flops_per_s'] / 1e9:.1f} GFLOP/s, measured array FMA "
+          f"{rates['fma_flops_per_s'] / 1e9:.1f} GFLOP/s, dot {rates['dot_flops_per_s'] / 1e9:.1f} GFLOP/s, "
           f"exp {rates['exp_seconds'] * 1e9:.1f} ns")
     results = HERE / "results"
     results.mkdir(exist_ok=True)

@@ -62,6 +62,11 @@ def _cached_program(source, state_names: tuple, input_names: tuple):
 
 
 @functools.lru_cache(maxsize=1024)
+def _cached_constant(source: str) -> float:
+    return compile_expression(source, {})(np.zeros(1))
+
+
+@functools.lru_cache(maxsize=1024)
 def _cached_p_last(K: tuple, Q) -> np.ndarray:
     """``P B`` of eq. (27) for one subsystem (``Q`` a number or a tuple of rows)."""
     P = lyapunov_matrix(list(K), np.asarray(Q, dtype=float))
@@ -144,8 +149,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     params = plant.pack_params(scenario.plant.params)
     orders = np.asarray(plant.orders, np.int64)
     offsets = np.asarray(plant.offsets, np.int64)
-    x0 = np.array([float(v) if not isinstance(v, str) else compile_expression(v, {})(np.zeros(1))
-                   for v in scenario.plant.x0])
+    x0 = np.array([float(v) if not isinstance(v, str) else _cached_constant(v) for v in scenario.plant.x0])
 
     ref = scenario.reference
     kinds = _per_item(ref.kind, q)
