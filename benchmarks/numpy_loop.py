@@ -51,12 +51,11 @@ def case3_faults(t, x, u):
 FAULTS = {"paper-case1": None, "paper-case2": case2_faults, "paper-case3": case3_faults}
 
 
-def simulate_numpy(K, Q, gamma, eta, delta0, sigma0, x0, T, dt, disturbance, faults=None, t_fault=5.0,
-                   centers=(-3.5, -1.5, 0.0, 1.5, 3.5), width=1.6, filter_order=2, cutoff=1.0):
-    """RK4 in Python over [x (4), filter (4), theta (2 x 625), eps_hat (2), sigma (2)].
-
-    Returns ``(t, x, u, ua)`` sampled at every ``t_k = k dt``.
-    """
+def closed_loop_rhs(K, Q, gamma, eta, delta0, disturbance, faults=None, t_fault=5.0,
+                    centers=(-3.5, -1.5, 0.0, 1.5, 3.5), width=1.6, filter_order=2, cutoff=1.0):
+    """``rhs(t, t_step, k, state) -> (rate, u, ua)`` of the whole loop, state
+    ``[x (4), filter (2 n_f), theta (2 x 625), eps_hat (2), sigma (2)]``; ``k`` indexes the
+    disturbance held over the sample period, ``t_step`` switches the faults on."""
     A = np.array([[0.0, 1.0], [-K[0], -K[1]]])  # eq. (26)
     P = linalg.solve_continuous_lyapunov(A.T, -Q * np.eye(2))  # eq. (27)
     pb = P[:, 1]
@@ -95,8 +94,17 @@ def simulate_numpy(K, Q, gamma, eta, delta0, sigma0, x0, T, dt, disturbance, fau
         dfilt[:, -1] = a[0] * u - filt @ a
         return np.concatenate([dx, dfilt.ravel(), dtheta.ravel(), deps, dsigma]), u, ua
 
+    rhs.n_states = 4 + 2 * nf + 2 * n_rules + 4
+    return rhs
+
+
+def simulate_numpy(K, Q, gamma, eta, delta0, sigma0, x0, T, dt, disturbance, faults=None, **options):
+    """RK4 in Python, the control law at every stage. Returns ``(t, x, u, ua)`` at every ``t_k = k dt``."""
+    rhs = closed_loop_rhs(K, Q, gamma, eta, delta0, disturbance, faults, **options)
     steps = int(round(T / dt))
-    state = np.concatenate([x0, np.zeros(2 * nf), np.zeros(2 * n_rules), np.zeros(2), np.full(2, sigma0)])
+    state = np.zeros(rhs.n_states)
+    state[:4] = x0
+    state[-2:] = sigma0
     xs, us, uas = [], [], []
     for k in range(steps + 1):
         t = k * dt

@@ -18,48 +18,19 @@ import time
 
 import control
 import numpy as np
-from scipy import linalg, signal
 
-from numpy_loop import FAULTS, plant
+from numpy_loop import FAULTS, closed_loop_rhs
 
 
-def closed_loop_system(K, Q, gamma, eta, delta0, faults, disturbance, dt, t_fault=5.0,
-                       centers=(-3.5, -1.5, 0.0, 1.5, 3.5), width=1.6, filter_order=2, cutoff=1.0):
-    A = np.array([[0.0, 1.0], [-K[0], -K[1]]])
-    pb = linalg.solve_continuous_lyapunov(A.T, -Q * np.eye(2))[:, 1]
-    C = np.asarray(centers)
-    _, den = signal.butter(filter_order, cutoff, analog=True)
-    a = den[::-1][:-1]
-    nf = filter_order
-    n_rules = len(C) ** 4
+def closed_loop_system(K, Q, gamma, eta, delta0, faults, disturbance, dt):
+    """The loop of numpy_loop.closed_loop_rhs as an ``nlsys`` (no inputs; outputs the 4 plant states)."""
+    rhs = closed_loop_rhs(K, Q, gamma, eta, delta0, disturbance, faults)
 
     def updfcn(t, state, _inputs, params):
-        x = state[:4]
-        filt = state[4:4 + 2 * nf].reshape(2, nf)
-        theta = state[4 + 2 * nf:4 + 2 * nf + 2 * n_rules].reshape(2, n_rules)
-        eps_hat, sigma = state[-4:-2], state[-2:]
-        mu = np.exp(-0.5 * ((x[:, None] - C[None, :]) / width) ** 2)
-        w = np.prod(np.stack(np.meshgrid(*mu, indexing="ij")), axis=0).ravel(order="F")
-        w = w / w.sum()
-        u = np.empty(2)
-        dtheta = np.empty_like(theta)
-        deps = np.empty(2)
-        for i in range(2):
-            e = np.array([math.sin(t) - x[2 * i], math.cos(t) - x[2 * i + 1]])
-            s = e @ pb
-            u[i] = w @ theta[i] + np.sign(s) * eps_hat[i] - sigma[i] ** 2
-            dtheta[i] = gamma * s * w
-            deps[i] = eta * abs(s)
-        k = min(int(t / dt), disturbance.shape[0] - 1)  # held per sample period
-        ua = faults(t, x, u) if (faults is not None and k * dt >= t_fault) else u
-        acc = plant(x, ua, disturbance[k])
-        dfilt = np.zeros_like(filt)
-        dfilt[:, :-1] = filt[:, 1:]
-        dfilt[:, -1] = a[0] * u - filt @ a
-        return np.concatenate([[x[1], acc[0], x[3], acc[1]], dfilt.ravel(), dtheta.ravel(), deps, -delta0 * sigma])
+        k = min(int(t / dt), disturbance.shape[0] - 1)  # disturbance held per sample period
+        return rhs(t, k * dt, k, state)[0]
 
-    n_states = 4 + 2 * nf + 2 * n_rules + 4
-    return control.nlsys(updfcn, lambda t, x, u, params: x[:4], inputs=0, outputs=4, states=n_states,
+    return control.nlsys(updfcn, lambda t, x, u, params: x[:4], inputs=0, outputs=4, states=rhs.n_states,
                          name="daffttc")
 
 
