@@ -54,7 +54,7 @@ REGISTER = (
         (Alternative("order 4, state+filtered", "paper-case3", {"fuzzy.inputs": "state+filtered", "filter.order": 4}),
          Alternative("order 1, state+filtered", "paper-case3", {"fuzzy.inputs": "state+filtered", "filter.order": 1})),
         note="the filter only matters when u_f is a fuzzy input (A4). Table 2 prints a_2 = 3.141 for order 4; "
-             "the Butterworth value is 2 + sqrt(2) = 3.414 (a transposition); we use scipy's exact coefficients",
+             "the Butterworth value is 2 + sqrt(2) = 3.414 (a transposition); we use the exact Butterworth coefficients (closed-form poles, checked against scipy.signal.butter)",
     ),
     Ambiguity(
         "A6", "'WGN with centers [0, 1.5] and variance 1.2 applied on both angular positions and angular velocities'",
