@@ -97,7 +97,7 @@ def _measure(t, t_step, k, Zs, n, target, kind, start, end, value, unit_noise, m
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
 def _control_law(t, stage, h, z, Zs, Theta, W, S, dZ, orders, offsets, reference, p_last, gains,
-                 basis, shared_basis, filter_offset, filter_order, eps_offset, sigma_offset,
+                 basis, references, shared_basis, filter_offset, filter_order, eps_offset, sigma_offset,
                  fuzzy_inputs, memberships, scratch, error, u):
     """DAFFTTC for every subsystem at RK4 stage ``stage`` (node ``h`` after the sample): the
     control ``u`` (14)-(15), the rates of ``eps_hat`` and ``sigma`` (17)-(18) into ``dZ``, and the
@@ -111,14 +111,17 @@ def _control_law(t, stage, h, z, Zs, Theta, W, S, dZ, orders, offsets, reference
     firing strengths and ``w^T w_(stage-1)`` are computed once and serve every subsystem.
     """
     sources, n_inputs, n_sets, centers, inverse_widths, lower, upper = basis  # unmanaged views: free
+    yd, yd_now, same_reference = references
     n_rules = Theta.shape[1]
     overlap = 0.0
     for i in range(orders.shape[0]):
         n = orders[i]
         off = offsets[i]
-        reference_derivatives(reference, i, t, n, error)
+        if i == 0 or not same_reference[i]:  # subsystems tracking the same signal share it
+            reference_derivatives(reference, i, t, n, yd)
+        yd_now[i] = yd[0]
         for j in range(n):  # tracking error vector (5)-(7), from the measured state
-            error[j] -= z[off + j]
+            error[j] = yd[j] - z[off + j]
         s = sliding_variable(error, p_last, i, n)
         b = 0 if shared_basis else i
         w = W[stage, b]
@@ -308,11 +311,12 @@ def closed_loop(plant_f, plant_params, orders, offsets, reference, p_last, gains
         np.zeros((4, Theta0.shape[0], Theta0.shape[1])), np.zeros((4, Theta0.shape[0])),  # stage w and s
         np.zeros(n), np.zeros(q), np.zeros(q), np.zeros(q), np.zeros(q),  # z, u, ua, rho, ubar
         np.zeros(q), np.zeros(q), np.zeros(n), np.zeros(q),  # e_true, eps_now, x_buffer, f_buffer
-        np.zeros(orders.max()), np.zeros(1), np.zeros(fuzzy[0].shape[1]),  # error, yd, fuzzy inputs
+        np.zeros(orders.max()), np.zeros(orders.max()), np.zeros(fuzzy[0].shape[1]),  # error, yd, fuzzy inputs
         np.zeros((fuzzy[3].shape[1], fuzzy[3].shape[2])), np.zeros(1 + n + q), np.zeros(MAX_STACK),
         np.full((actuator[0].shape[0], q), np.nan), np.full(sensor[0].shape[0], np.nan),  # stuck latches
         np.zeros(fuzzy[2].shape), np.zeros(fuzzy[2].shape),  # clip bounds of the fuzzy inputs
         1.0 / fuzzy[4], np.zeros(Theta0.shape[1]),  # inverse widths; scratch of the firing strengths
+        np.zeros(q), np.zeros(q, dtype=np.bool_),  # y_d at the stage; "same signal as the previous"
     )
     # the work arrays stay alive until _integrate returns: its unmanaged views are safe
     return _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
@@ -353,6 +357,12 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
     actuator_latch, sensor_latch = unmanaged(work[21]), unmanaged(work[22])
     lower, upper = unmanaged(work[23]), unmanaged(work[24])
     inverse_widths, scratch = unmanaged(work[25]), unmanaged(work[26])
+    yd_now, same_reference = unmanaged(work[27]), unmanaged(work[28])
+    for i in range(1, orders.shape[0]):
+        same_reference[i] = orders[i] == orders[i - 1]
+        for c in range(reference.shape[1]):
+            same_reference[i] = same_reference[i] and reference[i, c] == reference[i - 1, c]
+    references = (yd, yd_now, same_reference)
     clip_bounds(centers, widths, n_sets, lower, upper)
     # (Python compiles a call of more than 30 arguments to f(*args), which Numba cannot inline)
     basis = (sources, n_inputs, n_sets, centers, inverse_widths, lower, upper)
@@ -384,8 +394,8 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
             _measure(ts, t, k, Zc, n, sensor_target, sensor_kind, sensor_start, sensor_end, sensor_value,
                      sensor_noise, measurement_noise, sensor_latch, latch, z)
             _control_law(ts, stage, h, z, Zc, Theta, W, S, dZ, orders, offsets, reference, p_last, gains,
-                         basis, shared_basis, filter_offset, nf, eps_offset, sigma_offset, fuzzy_inputs,
-                         memberships, scratch, error, u)
+                         basis, references, shared_basis, filter_offset, nf, eps_offset, sigma_offset,
+                         fuzzy_inputs, memberships, scratch, error, u)
             _apply_actuator_faults(ts, t, Zc, n, u, fault_target, fault_start, fault_end, fault_rho,
                                    fault_ubar, fault_stuck, ops, args, bounds, actuator_latch, latch,
                                    variables, stack, rho, ubar, ua)
@@ -395,8 +405,7 @@ def _integrate(plant_f, plant_params, orders, offsets, reference, p_last, gains,
                 for i in range(q):
                     if not (math.isfinite(u[i]) and math.isfinite(ua[i])):
                         return k
-                    reference_derivatives(reference, i, t, 1, yd)
-                    e_true[i] = yd[0] - Z[offsets[i]]  # e_i (5), from the true output
+                    e_true[i] = yd_now[i] - Z[offsets[i]]  # e_i (5), from the true output
                     eps_now[i] = Z[eps_offset + i]
                 accumulate(k, t, e_true, u, ua, eps_now, metric_settings, metric_outputs, metric_inputs)
                 if log_every > 0 and k % log_every == 0:
