@@ -99,6 +99,8 @@ GAINS = {"gamma": 2.0, "eta": 1.5, "delta0": 1.5, "sigma0": 1.5, "eps_hat0": 0.0
 K_ERR = [1.0, 2.0]
 Q_ERR = 1.0
 PHI = 0.5
+FILTERED_CENTERS = (-6.0, 0.0, 6.0)
+FILTERED_WIDTH = 2.5
 SMOOTH = {
     "sim.T": 2.0, "sim.dt": 0.001, "disturbance.kind": "none",
     "controller.robust_term": "tanh", "controller.boundary_width": PHI,
@@ -121,16 +123,21 @@ def pendulums(x, ua):
 class IndependentLoop:
     """Z = [x (4), filter 1 (2), filter 2 (2), theta1 (625), theta2 (625), eps_hat (2), sigma (2)]."""
 
-    def __init__(self, faults: bool):
+    def __init__(self, faults: bool, filtered: bool = False):
         A = np.array([[0.0, 1.0], [-K_ERR[0], -K_ERR[1]]])
         P = solve_continuous_lyapunov(A.T, -Q_ERR * np.eye(2))
         self.pb = P @ np.array([0.0, 1.0])
         c = (-3.5, -1.5, 0.0, 1.5, 3.5)
-        self.basis = FuzzyBasis((c,) * 4, ((1.6,) * 5,) * 4)
         num, den = signal.butter(2, 1.0, btype="low", analog=True)
         self.Af, self.Bf, self.Cf, self.Df = signal.tf2ss(num, den)
         self.faults = faults
-        self.n_rules = 625
+        # A4 "state+filtered": each subsystem's basis gets its own filtered control as a 5th input
+        self.filtered = filtered
+        if filtered:
+            self.basis = FuzzyBasis((c,) * 4 + (FILTERED_CENTERS,), ((1.6,) * 5,) * 4 + ((FILTERED_WIDTH,) * 3,))
+        else:
+            self.basis = FuzzyBasis((c,) * 4, ((1.6,) * 5,) * 4)
+        self.n_rules = self.basis.n_rules
 
     def slices(self, Z):
         n = self.n_rules
@@ -138,15 +145,18 @@ class IndependentLoop:
                 Z[8 + 2 * n:10 + 2 * n], Z[10 + 2 * n:12 + 2 * n])
 
     def control(self, t, Z):
-        x, _, _, th1, th2, eps, sig = self.slices(Z)
-        w = self.basis.evaluate_direct(x)
+        x, f1, f2, th1, th2, eps, sig = self.slices(Z)
         s = np.empty(2)
         u = np.empty(2)
-        for i, th in enumerate((th1, th2)):
+        ws = []
+        for i, (th, f) in enumerate(((th1, f1), (th2, f2))):
+            z = np.concatenate([x, self.Cf @ f]) if self.filtered else x
+            w = self.basis.evaluate_direct(z)
+            ws.append(w)
             e = np.array([math.sin(t) - x[2 * i], math.cos(t) - x[2 * i + 1]])
             s[i] = e @ self.pb
             u[i] = w @ th + math.tanh(s[i] / PHI) * eps[i] - sig[i] ** 2
-        return w, s, u
+        return ws, s, u
 
     def applied(self, t, x, u):
         if not self.faults:
@@ -164,8 +174,8 @@ class IndependentLoop:
             pendulums(x, ua),
             self.Af @ f1 + self.Bf[:, 0] * u[0],
             self.Af @ f2 + self.Bf[:, 0] * u[1],
-            GAINS["gamma"] * s[0] * w,
-            GAINS["gamma"] * s[1] * w,
+            GAINS["gamma"] * s[0] * w[0],
+            GAINS["gamma"] * s[1] * w[1],
             GAINS["eta"] * np.abs(s),
             -GAINS["delta0"] * sig,
         ])
@@ -180,20 +190,24 @@ class IndependentLoop:
 # sign, fixed-step RK4 makes an O(dt^2) local error, and DOP853's error estimate is fooled too
 # (at rtol = atol = 1e-11 it is off by 3e-7 near those kinks with the Table 6 faults; at 1e-13 it
 # agrees with 1e-12 to 4e-9). Hence the reference uses 1e-13, and the faulty case, whose s_i cross
-# zero 2-3 times in [0, 2], runs the engine at dt = 0.25 ms (at 1 ms its x differs by 3e-7,
+# zero 2-3 times in [0, 2], runs the engine at dt = 0.25 ms (so does the state+filtered case) (at 1 ms its x differs by 3e-7,
 # converging like dt^2: 6e-8 at 0.5 ms, 2e-9 at 0.25 ms).
-@pytest.mark.parametrize("case, faults, dt", [("paper-case1", False, 0.001), ("paper-case3", True, 0.00025)],
-                         ids=["no-fault", "table6-faults-from-0"])
-def test_engine_against_solve_ivp(case, faults, dt):
+@pytest.mark.parametrize("case, faults, dt, filtered", [
+    ("paper-case1", False, 0.001, False), ("paper-case3", True, 0.00025, False), ("paper-case1", False, 0.00025, True)],
+    ids=["no-fault", "table6-faults-from-0", "state+filtered-inputs"])
+def test_engine_against_solve_ivp(case, faults, dt, filtered):
     overrides = {**SMOOTH, "sim.dt": dt}
     if faults:
         overrides.update({f"faults.{i}.start": 0.0 for i in range(4)})
+    if filtered:  # one basis per subsystem (not shared): its own u_f as a fifth input
+        overrides.update({"fuzzy.inputs": "state+filtered", "fuzzy.filtered_centers": list(FILTERED_CENTERS),
+                          "fuzzy.filtered_widths": FILTERED_WIDTH})
     scenario = fuzzyftc.load_scenario(case, overrides)
     assert len(scenario.faults) == (4 if faults else 0)
     r = fuzzyftc.simulate(scenario)
     assert not r.diverged
 
-    loop = IndependentLoop(faults)
+    loop = IndependentLoop(faults, filtered)
     sol = solve_ivp(loop.rhs, (0.0, 2.0), loop.initial(), method="DOP853", rtol=1e-13, atol=1e-13,
                     t_eval=r.t)
     assert sol.success
