@@ -127,3 +127,17 @@ def test_diverging_run_writes_what_it_has_and_exits_nonzero(tmp_path):
     assert len(csv) == metrics["samples"] < 2001
     assert np.isfinite(csv.drop(columns=[]).to_numpy()).all()
     assert abs(csv.t.iloc[-1] + 0.01 - metrics["diverged_at"]) < 1e-9
+
+
+def test_lock_in_place_is_the_bias_of_table1(tmp_path):
+    outs = []
+    for kind in ("bias", "lock_in_place"):
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(f'[sim]\nT = 1.0\n[disturbance]\nkind = "none"\n'
+                        f'[[faults]]\nkind = "{kind}"\ntarget = "u1"\nstart = 0.5\nvalue = 2.0\n')
+        res = invoke("run", str(path), "--out", str(tmp_path / kind))
+        assert res.exit_code == 0, res.output
+        outs.append(pd.read_csv(tmp_path / kind / "trajectory.csv"))
+    assert outs[0].drop(columns=[]).equals(outs[1])
+    after = outs[0].t >= 0.5
+    assert np.allclose(outs[0].ua1[after], outs[0].u1[after] + 2.0, rtol=0, atol=1e-9)

@@ -11,7 +11,7 @@ The named primitives of Table 1 and the usual fault-tolerant-control taxonomy:
 ==========================  ==================================  ==========================
 kind                        ``rho``                             ``ubar``
 ==========================  ==================================  ==========================
-``bias`` (lock in place)    1                                   ``value``
+``bias``, ``lock_in_place``  1                                   ``value`` (Table 1: the same)
 ``drift``                   1                                   ``rate t`` (A8; or
                                                                 ``rate (t - start)``)
 ``loss_of_accuracy``        1                                   expression ``ubar``
@@ -31,7 +31,8 @@ import numpy as np
 
 from .expressions import Program, ProgramTable
 
-KINDS = ("generic", "bias", "drift", "loss_of_accuracy", "loss_of_effectiveness", "total_loss", "stuck")
+KINDS = ("generic", "bias", "lock_in_place", "drift", "loss_of_accuracy", "loss_of_effectiveness", "total_loss",
+         "stuck")
 ALL_TARGETS = -1
 
 

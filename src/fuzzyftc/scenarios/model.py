@@ -190,6 +190,7 @@ class ActuatorFaultConfig(Section):
     _FIELDS = {
         "generic": ({"rho", "ubar"}, set()),
         "bias": ({"value"}, {"value"}),
+        "lock_in_place": ({"value"}, {"value"}),  # Table 1: "Lock in place, also called Bias"
         "drift": ({"rate", "origin"}, {"rate"}),
         "loss_of_accuracy": ({"ubar"}, {"ubar"}),
         "loss_of_effectiveness": ({"rho"}, {"rho"}),

@@ -88,7 +88,7 @@ def _actuator_faults(scenario: "Scenario", plant: Plant) -> list[ActuatorFault]:
         end = np.inf if cfg.end is None else cfg.end
         rho = ubar = None
         stuck = False
-        if cfg.kind == "bias":
+        if cfg.kind in ("bias", "lock_in_place"):
             ubar = program(cfg.value)
         elif cfg.kind == "drift":  # A8: rate * t, or rate * (t - start)
             ubar = program(f"{cfg.rate!r} * t" if cfg.origin == "absolute" else f"{cfg.rate!r} * (t - {cfg.start!r})")
