@@ -142,7 +142,7 @@ def _torque_within(limit, start=None, end=math.inf):
 
 def _bounded(result):
     m = result.metrics()
-    return float(m["bounded"]), m["bounded"], (
+    return bool(m["bounded"]), m["bounded"], (
         "no divergence" if m["bounded"] else f"diverged at t = {m['diverged_at']:g} s")
 
 
