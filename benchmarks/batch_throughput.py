@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from results_io import save
+
 HERE = Path(__file__).parent
 
 
@@ -65,10 +67,7 @@ def main(quick: bool = False) -> list[dict]:
             pair = [r for r in rows if r["keep"] == keep and r["size"] == size]
             if len(pair) == 2:
                 print(f"  {keep:9s} {size:6d} runs: {pair[1]['runs_per_second'] / pair[0]['runs_per_second']:.2f}x")
-    results = HERE / "results"
-    results.mkdir(exist_ok=True)
-    (results / ("batch_throughput_quick.json" if quick else "batch_throughput.json")).write_text(
-        json.dumps(rows, indent=2) + "\n")
+    save("batch_throughput", rows, quick)
     return rows
 
 

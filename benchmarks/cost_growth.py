@@ -11,17 +11,16 @@ Writes benchmarks/results/cost_growth.json.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 import fuzzyftc
 from fuzzyftc.simulation.engine import compile_scenario, run_compiled
 
-HERE = Path(__file__).parent
+from results_io import save
+
 
 
 def kernel_seconds(overrides, repeats=7):
@@ -89,9 +88,7 @@ def main(quick: bool = False) -> dict:
                            "note": "fuzzy.inputs = state+filtered (u_f is a fuzzy input, 3 sets: 1875 rules)"}
     print("filter order (u_f as a 5th fuzzy input with 3 sets):",
           ", ".join(f"order {o}: {s * 1e3:.2f} ms" for o, s in order_rows))
-    results = HERE / "results"
-    results.mkdir(exist_ok=True)
-    (results / ("cost_growth_quick.json" if quick else "cost_growth.json")).write_text(json.dumps(out, indent=2) + "\n")
+    save("cost_growth", out, quick)
     return out
 
 

@@ -16,7 +16,6 @@ Prints a table and writes benchmarks/results/single_run.json:
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 import sys
@@ -31,6 +30,7 @@ sys.path.insert(0, str(HERE))
 
 import numpy_loop  # noqa: E402
 import python_control_loop  # noqa: E402
+from results_io import save  # noqa: E402
 
 import fuzzyftc  # noqa: E402
 from fuzzyftc.simulation.engine import compile_scenario, run_compiled  # noqa: E402
@@ -183,9 +183,7 @@ def main(quick: bool = False) -> dict:
     print(f"machine: theoretical FMA peak {rates['theoretical_fma_flops_per_s'] / 1e9:.1f} GFLOP/s, measured array FMA "
           f"{rates['fma_flops_per_s'] / 1e9:.1f} GFLOP/s, dot {rates['dot_flops_per_s'] / 1e9:.1f} GFLOP/s, "
           f"exp {rates['exp_seconds'] * 1e9:.1f} ns")
-    results = HERE / "results"
-    results.mkdir(exist_ok=True)
-    (results / ("single_run_quick.json" if quick else "single_run.json")).write_text(json.dumps(out, indent=2) + "\n")
+    save("single_run", out, quick)
     return out
 
 

@@ -38,34 +38,32 @@ def _error_peak(result, start, end):
     return _worst([peak(result.error[mask, i]) for i in range(result.plant.q)])
 
 
-def _velocity_error(result):
-    return result.reference(1) - result.x[:, [o + 1 for o in result.plant.offsets]]
+def _velocity_peaks(result) -> list[float]:
+    """``max |y_di' - x_i2|`` over ``[T_f, T_f + 3 s]``, per joint."""
+    tf = result.scenario.metrics.fault_time
+    mask = window(result.t, tf, tf + 3.0)
+    error = result.reference(1) - result.x[:, [o + 1 for o in result.plant.offsets]]
+    return [peak(error[mask, i]) for i in range(result.plant.q)]
 
 
 def _deviation(claimed):
     def evaluate(result):
         tf = result.scenario.metrics.fault_time
         value = _error_peak(result, tf, tf + 3.0)
-        return value, value <= ABOUT * claimed, f"max |e_i| over [T_f, T_f + 3 s], worst output"
+        return value, value <= ABOUT * claimed, "max |e_i| over [T_f, T_f + 3 s], worst output"
     return evaluate
 
 
 def _velocity_deviation(claimed):
     def evaluate(result):
-        tf = result.scenario.metrics.fault_time
-        mask = window(result.t, tf, tf + 3.0)
-        ev = _velocity_error(result)
-        value = _worst([peak(ev[mask, i]) for i in range(result.plant.q)])
+        value = _worst(_velocity_peaks(result))
         return value, value <= ABOUT * claimed, "max |y_di' - x_i2| over [T_f, T_f + 3 s], worst output"
     return evaluate
 
 
 def _velocity_change(claimed_per_joint):
     def evaluate(result):
-        tf = result.scenario.metrics.fault_time
-        mask = window(result.t, tf, tf + 3.0)
-        ev = _velocity_error(result)
-        values = [peak(ev[mask, i]) for i in range(result.plant.q)]
+        values = _velocity_peaks(result)
         holds = all(c / ABOUT <= v <= ABOUT * c for v, c in zip(values, claimed_per_joint))
         return _worst(values), holds, "max |y_di' - x_i2| over [T_f, T_f + 3 s] per joint: " + ", ".join(
             f"{v:.3g}" for v in values)
@@ -94,12 +92,13 @@ def ideal_command(result) -> np.ndarray | None:
 
     plant = result.plant
     faults = _actuator_faults(result.scenario, plant)
-    if any(f.stuck or any(p is not None and any(n.startswith("u") for n in p.uses) for p in (f.rho, f.ubar))
-           for f in faults):
+    input_names = set(plant.input_names)
+    uses_input = lambda p: p is not None and any(n in input_names or n.startswith("u[") for n in p.uses)  # noqa: E731
+    if any(f.stuck or uses_input(f.rho) or uses_input(f.ubar) for f in faults):
         return None
     params = plant.pack_params(result.scenario.plant.params)
     derivs = [result.reference(k) for k in range(max(plant.orders) + 1)]
-    q, n = plant.q, plant.n_states
+    q = plant.q
     out = np.empty((result.t.size, q))
     f0, f1, f2 = np.zeros(q), np.zeros(q), np.zeros(q)
     for k, tk in enumerate(result.t):

@@ -41,7 +41,6 @@ class CompiledScenario:
     scenario: "Scenario"
     plant: Plant
     args: tuple
-    theta_offsets: np.ndarray
     reference: np.ndarray
     disturbance: np.ndarray
     steps: int
@@ -136,9 +135,8 @@ def _fuzzy_layout(scenario: "Scenario", plant: Plant):
     for j, (c, s) in enumerate(zip(centers, widths)):
         c_arr[:, j, : len(c)] = c
         s_arr[:, j, : len(s)] = s
-    n_rules = np.prod(n_sets, axis=1)
-    theta_offsets = np.concatenate([[0], np.cumsum(n_rules)]).astype(np.int64)
-    return (src, n_inputs, n_sets, c_arr, s_arr), theta_offsets
+    # one [fuzzy] layout for every subsystem: the same rule count, theta a (q, N) matrix
+    return (src, n_inputs, n_sets, c_arr, s_arr), int(np.prod(n_sets[0]))
 
 
 def compile_scenario(scenario: "Scenario") -> CompiledScenario:
@@ -168,7 +166,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     gains = np.tile([ctrl.gamma, ctrl.eta, ctrl.delta0, ROBUST_TERMS.index(ctrl.robust_term),
                      ctrl.boundary_width], (q, 1)).astype(np.float64)
 
-    fuzzy, theta_offsets = _fuzzy_layout(scenario, plant)
+    fuzzy, n_rules = _fuzzy_layout(scenario, plant)
     # one basis serves every subsystem when all have the same inputs and sets (no u_fi input)
     shared_basis = scenario.fuzzy.inputs == "state"
     filter_den = _cached_filter_denominator(scenario.filter.order, scenario.filter.cutoff)
@@ -198,9 +196,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     sensor_args = (sensor["target"], sensor["kind"], sensor["start"], sensor["end"], sensor["value"], unit_noise)
 
     Z0 = np.concatenate([x0, np.zeros(q * nf), np.full(q, ctrl.eps_hat0), np.full(q, ctrl.sigma0)])
-    n_rules = np.diff(theta_offsets)
-    assert np.all(n_rules == n_rules[0]), "every subsystem has the same rule count (one [fuzzy] layout)"
-    Theta0 = np.full((q, int(n_rules[0])), ctrl.theta0)
+    Theta0 = np.full((q, n_rules), ctrl.theta0)
     sim = (float(scenario.sim.dt), int(steps), MODES.index(scenario.sim.mode), int(scenario.sim.substeps),
            float(scenario.sim.divergence_bound))
     args = (plant.compiled_dynamics, params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
@@ -211,7 +207,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     metric_settings[FAULT_TIME] = np.nan if fault_time is None else fault_time
     metric_settings[BAND] = scenario.metrics.band
     metric_settings[LAST_QUARTER_START] = 0.75 * scenario.sim.T
-    return CompiledScenario(scenario, plant, args, theta_offsets, reference, disturbance, steps, metric_settings)
+    return CompiledScenario(scenario, plant, args, reference, disturbance, steps, metric_settings)
 
 
 def allocate_logs(rows: int, n: int, q: int) -> tuple:
