@@ -47,6 +47,38 @@ def test_presets_and_show():
     assert "gamma = 3.0" in res.output and 'ubar = "sin(t) + 0.7*cos(t)"' in res.output
 
 
+@pytest.mark.parametrize("kind", ["daffttc", "adaptive-fuzzy", "pid", "smc", "computed-torque"])
+def test_run_every_controller_kind(tmp_path, kind):
+    out = tmp_path / kind
+    res = invoke("run", "paper-case3", "--out", str(out), "--set", f"controller.kind={kind}", "--set", "sim.T=1",
+                 "--set", "actuator.limit=50")
+    assert res.exit_code == 0, res.output
+    assert {p.name for p in out.iterdir()} >= {"trajectory.csv", "trajectory.parquet", "metrics.json",
+                                                "figure.png", "scenario.toml"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["inputs"]["u1"]) >= {"u_peak", "saturated_time", "energy", "chattering"}
+    # the resolved scenario names the kind and reruns identically
+    assert f'kind = "{kind}"' in (out / "scenario.toml").read_text()
+    again = tmp_path / "again"
+    assert invoke("run", str(out / "scenario.toml"), "--out", str(again)).exit_code == 0
+    assert pd.read_parquet(again / "trajectory.parquet").equals(pd.read_parquet(out / "trajectory.parquet"))
+
+
+def test_controllers_command_lists_kinds_parameters_and_defaults():
+    res = invoke("controllers")
+    assert res.exit_code == 0, res.output
+    for text in ("daffttc", "adaptive-fuzzy", "pid", "smc", "computed-torque", "gamma", "2.0", "kp", "100.0",
+                 "derivative_filter", "model_params", "leakage", "theta_radius", "back-calculation"):
+        assert text in res.output, text
+
+
+def test_kind_change_starts_a_fresh_section_in_either_order():
+    a = invoke("show", "paper-case3", "--set", "controller.kind=pid", "--set", "controller.kp=7")
+    b = invoke("show", "paper-case3", "--set", "controller.kp=7", "--set", "controller.kind=pid")
+    assert a.exit_code == b.exit_code == 0, (a.output, b.output)
+    assert a.output == b.output and "kp = 7" in a.output and "gamma" not in a.output.split("[controller]")[1].split("[")[0]
+
+
 BAD_INPUTS = [
     (["--set", "controller.gamm=2"], ["controller.gamm", "allowed here", "gamma"]),
     (["--set", "sim.T=\"long\""], ["sim.T", "expected a number"]),
@@ -71,6 +103,19 @@ BAD_INPUTS = [
     (["--set", "plant.params.mass=3"], ["plant.params.mass", "m1"]),
     (["--set", "faults.9.start=1"], ["faults.9", "out of range"]),
     (["--set", "novalue"], ["KEY=VALUE"]),
+    (["--set", "controller.kind=lqr"], ["controller.kind", "daffttc", "pid", "smc", "computed-torque"]),
+    (["--set", "controller.kind=pid", "--set", "controller.gamma=2"],
+     ["controller.gamma", "controller kind 'pid'", "kp", "ki", "kd"]),
+    (["--set", "controller.kind=pid", "--set", "controller.kp=-1"], ["kp", ">= 0"]),
+    (["--set", "controller.kind=pid", "--set", "controller.kd=[1, 2, 3]"], ["controller.kd", "one per subsystem"]),
+    (["--set", "controller.kind=computed-torque", "--set", "controller.model_params.mass=2"],
+     ["controller.model_params.mass", "m1"]),
+    (["--set", "controller.kind=smc", "--set", "controller.switching=relay"], ["controller.switching", "sat"]),
+    (["--set", "controller.leakage=sigma"], ["leakage_gain > 0"]),
+    (["--set", "controller.leakage=theta"], ["controller.leakage", "none", "sigma", "e"]),
+    (["--set", "actuator.limit=0"], ["actuator.limit", "> 0"]),
+    (["--set", "actuator.limit=[1.0, 2.0, 3.0]"], ["actuator.limit", "one per input"]),
+    (["--set", "actuator.torque=5"], ["actuator.torque", "limit"]),
 ]
 
 

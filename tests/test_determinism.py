@@ -15,6 +15,9 @@ SHORT = {"sim.T": 2.0}
 def arrays_equal(a, b):
     for name in LOG_FIELDS + ("t", "yd", "disturbance"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.signals.keys() == b.signals.keys()
+    for name in a.signals:
+        assert np.array_equal(a.signals[name], b.signals[name]), name
 
 
 @pytest.mark.parametrize("preset", ["paper-case1", "paper-case3"])
@@ -101,7 +104,7 @@ def check_truncated(r):
     n = r.t.size
     assert 0 < n < int(round(r.scenario.sim.T / r.scenario.sim.dt)) + 1
     assert r.diverged_at == pytest.approx(n * r.scenario.sim.dt, abs=1e-12)
-    for name in LOG_FIELDS + ("t", "yd", "disturbance"):
+    for name in LOG_FIELDS + ("t", "yd", "disturbance") + tuple(r.signals):
         arr = getattr(r, name)
         assert arr.shape[0] == n, name
         assert np.all(np.isfinite(arr)), name

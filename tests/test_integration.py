@@ -7,13 +7,13 @@ c. Sampled mode: zero-order hold and forward-Euler adaptive laws, reconstructed 
 d. Continuous mode: sigma follows the RK4 amplification factor of sigma' = -delta0 sigma.
 """
 
-import math
 
 import numpy as np
 import pytest
+from oracle import FILTERED_CENTERS, FILTERED_WIDTH, K_ERR, PHI, Q_ERR, IndependentLoop, pendulums
 from scipy import signal
 from scipy.integrate import solve_ivp
-from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.linalg import expm
 
 import fuzzyftc
 from fuzzyftc.fuzzy.basis import FuzzyBasis
@@ -90,100 +90,13 @@ def test_linear_plant_whole_trajectory():
 # b. the whole continuous loop against solve_ivp
 # --------------------------------------------------------------------------------------------
 
-# Table 4, eq. (38) written out again (spring_form = "paper": k r^2 / j_i in the own-angle term)
-M = (2.0, 2.5)
-J = (0.5, 0.625)
-K_SPRING, R, B, L, G = 100.0, 0.5, 0.4, 0.5, 9.81
-
 GAINS = {"gamma": 2.0, "eta": 1.5, "delta0": 1.5, "sigma0": 1.5, "eps_hat0": 0.0, "theta0": 0.0}
-K_ERR = [1.0, 2.0]
-Q_ERR = 1.0
-PHI = 0.5
-FILTERED_CENTERS = (-6.0, 0.0, 6.0)
-FILTERED_WIDTH = 2.5
 SMOOTH = {
     "sim.T": 2.0, "sim.dt": 0.001, "disturbance.kind": "none",
     "controller.robust_term": "tanh", "controller.boundary_width": PHI,
     "controller.K": K_ERR, "controller.Q": Q_ERR,
     **{f"controller.{k}": v for k, v in GAINS.items()},
 }
-
-
-def pendulums(x, ua):
-    dx = np.empty(4)
-    for i, other in ((0, 1), (1, 0)):
-        dx[2 * i] = x[2 * i + 1]
-        dx[2 * i + 1] = ((M[i] * G * R / J[i] - K_SPRING * R**2 / J[i]) * math.sin(x[2 * i])
-                         + K_SPRING * R * (L - B) / (2 * J[i])
-                         + K_SPRING * R**2 / (4 * J[i]) * math.sin(x[2 * other])
-                         + ua[i] / J[i])
-    return dx
-
-
-class IndependentLoop:
-    """Z = [x (4), filter 1 (2), filter 2 (2), theta1 (625), theta2 (625), eps_hat (2), sigma (2)]."""
-
-    def __init__(self, faults: bool, filtered: bool = False):
-        A = np.array([[0.0, 1.0], [-K_ERR[0], -K_ERR[1]]])
-        P = solve_continuous_lyapunov(A.T, -Q_ERR * np.eye(2))
-        self.pb = P @ np.array([0.0, 1.0])
-        c = (-3.5, -1.5, 0.0, 1.5, 3.5)
-        num, den = signal.butter(2, 1.0, btype="low", analog=True)
-        self.Af, self.Bf, self.Cf, self.Df = signal.tf2ss(num, den)
-        self.faults = faults
-        # A4 "state+filtered": each subsystem's basis gets its own filtered control as a 5th input
-        self.filtered = filtered
-        if filtered:
-            self.basis = FuzzyBasis((c,) * 4 + (FILTERED_CENTERS,), ((1.6,) * 5,) * 4 + ((FILTERED_WIDTH,) * 3,))
-        else:
-            self.basis = FuzzyBasis((c,) * 4, ((1.6,) * 5,) * 4)
-        self.n_rules = self.basis.n_rules
-
-    def slices(self, Z):
-        n = self.n_rules
-        return (Z[:4], Z[4:6], Z[6:8], Z[8:8 + n], Z[8 + n:8 + 2 * n],
-                Z[8 + 2 * n:10 + 2 * n], Z[10 + 2 * n:12 + 2 * n])
-
-    def control(self, t, Z):
-        x, f1, f2, th1, th2, eps, sig = self.slices(Z)
-        s = np.empty(2)
-        u = np.empty(2)
-        ws = []
-        for i, (th, f) in enumerate(((th1, f1), (th2, f2))):
-            z = np.concatenate([x, self.Cf @ f]) if self.filtered else x
-            w = self.basis.evaluate_direct(z)
-            ws.append(w)
-            e = np.array([math.sin(t) - x[2 * i], math.cos(t) - x[2 * i + 1]])
-            s[i] = e @ self.pb
-            u[i] = w @ th + math.tanh(s[i] / PHI) * eps[i] - sig[i] ** 2
-        return ws, s, u
-
-    def applied(self, t, x, u):
-        if not self.faults:
-            return u
-        # Table 6 from t = 0 on both actuators (A9): rho u + (3 + 0.7 t + accuracy)
-        rho = (3 + math.tanh(-t + 50 * x[2]) / 10) / 4
-        ubar = 3.0 + 0.7 * t + (4 + x[0]) * math.cos(2 * t) - (2 + x[1]) * math.sin(2 * t)
-        return rho * u + ubar
-
-    def rhs(self, t, Z):
-        x, f1, f2, th1, th2, eps, sig = self.slices(Z)
-        w, s, u = self.control(t, Z)
-        ua = self.applied(t, x, u)
-        return np.concatenate([
-            pendulums(x, ua),
-            self.Af @ f1 + self.Bf[:, 0] * u[0],
-            self.Af @ f2 + self.Bf[:, 0] * u[1],
-            GAINS["gamma"] * s[0] * w[0],
-            GAINS["gamma"] * s[1] * w[1],
-            GAINS["eta"] * np.abs(s),
-            -GAINS["delta0"] * sig,
-        ])
-
-    def initial(self):
-        return np.concatenate([[math.pi / 6, 0.0, math.pi / 6, 0.0], np.zeros(4),
-                               np.full(2 * self.n_rules, GAINS["theta0"]),
-                               np.full(2, GAINS["eps_hat0"]), np.full(2, GAINS["sigma0"])])
 
 
 # The right-hand side is smooth except for |s_i| in eps_hat' = eta |s_i| (17): where s_i changes

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fuzzyftc.controllers.daffttc import companion_matrix, lyapunov_matrix
+from fuzzyftc.controllers.error_dynamics import companion_matrix, lyapunov_matrix
 
 # Hurwitz K = [k_n, ..., k_1] of orders 1-4 (char poly s^n + k_1 s^(n-1) + ... + k_n)
 HURWITZ_K = [

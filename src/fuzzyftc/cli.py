@@ -10,7 +10,7 @@ import importlib
 import importlib.util
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional, get_args, get_origin
 
 import typer
 from rich.console import Console
@@ -28,8 +28,10 @@ EXIT_DIVERGED = 3
 
 SetOption = Annotated[Optional[list[str]], typer.Option(
     "--set", "-s", help="Override a scenario key, KEY=VALUE (value read as TOML), e.g. controller.gamma=3")]
-PlantModuleOption = Annotated[Optional[list[str]], typer.Option(
-    "--plant-module", help="Import a Python module or .py file that registers plants (register_plant)")]
+ModuleOption = Annotated[Optional[list[str]], typer.Option(
+    "--module", "--plant-module",
+    help="Import a Python module or .py file that registers plants or controllers (register_plant, "
+         "register_controller)")]
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT):
@@ -37,13 +39,13 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT):
     raise typer.Exit(code)
 
 
-def _import_plant_modules(modules):
+def _import_modules(modules):
     for spec in modules or []:
         try:
             if spec.endswith(".py"):
                 path = Path(spec)
                 if not path.is_file():
-                    _fail(f"--plant-module {spec}: no such file")
+                    _fail(f"--module {spec}: no such file")
                 module_spec = importlib.util.spec_from_file_location(path.stem, path)
                 module = importlib.util.module_from_spec(module_spec)
                 sys.modules[path.stem] = module
@@ -53,7 +55,7 @@ def _import_plant_modules(modules):
         except typer.Exit:
             raise
         except Exception as exc:  # a user's module: report what it raised, without a traceback
-            _fail(f"--plant-module {spec}: importing it failed: {type(exc).__name__}: {exc}")
+            _fail(f"--module {spec}: importing it failed: {type(exc).__name__}: {exc}")
 
 
 def _load(scenario: str, overrides):
@@ -68,13 +70,13 @@ def run(
     scenario: Annotated[str, typer.Argument(help="A preset name (see `fuzzyftc presets`) or a scenario TOML file")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write the results into")] = Path("out/run"),
     set_: SetOption = None,
-    plant_module: PlantModuleOption = None,
+    module: ModuleOption = None,
 ):
     """Simulate one scenario; write trajectory.csv/.parquet, metrics.json, figure.png, scenario.toml."""
     from .outputs import write_run
     from .simulation import simulate
 
-    _import_plant_modules(plant_module)
+    _import_modules(module)
     sc = _load(scenario, set_)
     with console.status(f"simulating {sc.name} (the first run of a session compiles the kernel)"):
         result = simulate(sc)
@@ -100,9 +102,12 @@ def _summary(result, out):
                       f"{v['peak_after_fault']:.4f}" if "peak_after_fault" in v else "—",
                       ("never" if rec == float("inf") else f"{rec:.2f}") if rec is not None else "—")
     console.print(table)
+    limited = result.scenario.actuator.limit is not None
     for name, v in m["inputs"].items():
+        finals = "".join(f", {key[:-6]}(T) {value:.3f}" for key, value in v.items() if key.endswith("_final"))
+        saturated = f", saturated {v['saturated_time']:.2f} s" if limited else ""
         console.print(f"  {name}: peak {v['u_peak']:.3f}, rms {v['u_rms']:.3f}, chattering {v['chattering']:.1f}/s, "
-                      f"eps_hat(T) {v['eps_hat_final']:.3f}", highlight=False)
+                      f"energy {v['energy']:.4g}{saturated}{finals}", highlight=False)
     console.print(f"written to {out}/", highlight=False)
 
 
@@ -119,6 +124,36 @@ def reproduce(
 
 
 @app.command()
+def controllers(
+    module: ModuleOption = None,
+):
+    """List the controller kinds with their parameters and defaults."""
+    from rich.table import Table
+
+    from .controllers import controller_kinds, get_controller
+
+    _import_modules(module)
+    for kind in controller_kinds():
+        controller = get_controller(kind)
+        table = Table(title=f"[bold]{kind}[/]: {escape(controller.description)}", title_justify="left",
+                      show_edge=False)
+        table.add_column("key", style="bold")
+        table.add_column("default")
+        table.add_column("meaning")
+        for name, field in controller.Config.model_fields.items():
+            if name == "kind":
+                continue
+            default = field.get_default(call_default_factory=True)
+            choices = get_args(field.annotation) if get_origin(field.annotation) is Literal else ()
+            meaning = (field.description or "") + (f" (one of: {', '.join(choices)})" if choices else "")
+            table.add_row(name, escape("none" if default is None else repr(default)), escape(meaning))
+        console.print(table)
+        console.print(escape(f"  logs: {', '.join(controller.signals) or 'nothing'}; "
+                             f"uses the [fuzzy] section: {'yes' if controller.uses_fuzzy else 'no'}") + "\n",
+                      highlight=False)
+
+
+@app.command()
 def presets():
     """List the packaged scenarios."""
     for name in preset_names():
@@ -130,10 +165,10 @@ def presets():
 def show(
     scenario: Annotated[str, typer.Argument(help="A preset name or a scenario TOML file")],
     set_: SetOption = None,
-    plant_module: PlantModuleOption = None,
+    module: ModuleOption = None,
 ):
     """Print the fully resolved scenario as TOML."""
-    _import_plant_modules(plant_module)
+    _import_modules(module)
     sc = _load(scenario, set_)
     sys.stdout.write(dump_scenario(sc))
 

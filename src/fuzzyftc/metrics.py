@@ -14,10 +14,13 @@ Per output:
   sample or the run did not complete;
 - ``iae = int |e| dt`` by the trapezoidal rule.
 
-Per input: ``u_peak = max |u|``, ``u_peak_after_fault``, ``ua_peak = max |u^f|``,
+Per input, with ``u`` the controller's command and ``L`` the actuator limit (``inf`` without
+``[actuator] limit``): ``u_peak = max |u|``, ``u_peak_after_fault``, ``ua_peak = max |u^f|``,
 ``u_rms = sqrt(mean u^2)``, ``chattering = sum_k |u_(k+1) - u_k| / (t_(K-1) - t_0)`` (total
-variation per second), ``eps_hat_final``. Overall: ``bounded`` (the run completed: nothing
-non-finite and no state beyond ``sim.divergence_bound``) and ``diverged_at``.
+variation per second), ``saturated_time = dt #{k : |u_k| > L}``, ``energy = int sat_L(u)^2 dt``
+(the delivered command, trapezoidal rule), and ``<state>_final`` for the states the controller
+reports (DAFFTTC: ``eps_hat_final``). Overall: ``bounded`` (the run completed: nothing non-finite
+and no state beyond ``sim.divergence_bound``) and ``diverged_at``.
 
 The metrics are accumulated while the compiled loop runs (:func:`accumulate`), at every sample
 whatever is kept of the trajectory, so that a batch that keeps metrics only needs memory that
@@ -29,6 +32,7 @@ fault) are ``None``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -38,10 +42,18 @@ import numpy as np
  PEAK_AFTER, LAST_OUTSIDE, SUM_ABS, FIRST_ABS, LAST_ABS, MAX_ABS) = range(14)
 OUTPUT_FIELDS = 14
 # accumulator columns per input
-(PEAK_U, SUM_U2, PEAK_UA, VARIATION, PREVIOUS_U, PEAK_U_AFTER, EPS_HAT_LAST) = range(7)
-INPUT_FIELDS = 7
+(PEAK_U, SUM_U2, PEAK_UA, VARIATION, PREVIOUS_U, PEAK_U_AFTER, SATURATED, SUM_US2, FIRST_US2, LAST_US2) = range(10)
+INPUT_FIELDS = 10
 # metric settings passed to the loop
 FAULT_TIME, BAND, LAST_QUARTER_START = range(3)
+
+
+class MetricState(NamedTuple):
+    """The settings and accumulators the loop adds every sample to."""
+
+    settings: np.ndarray  # (3,): FAULT_TIME (nan: none), BAND, LAST_QUARTER_START
+    outputs: np.ndarray  # (q, OUTPUT_FIELDS)
+    inputs: np.ndarray  # (q, INPUT_FIELDS)
 
 
 def new_accumulators(q: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,8 +63,16 @@ def new_accumulators(q: int) -> tuple[np.ndarray, np.ndarray]:
     return outputs, np.zeros((q, INPUT_FIELDS))
 
 
+def metric_settings(fault_time: float | None, band: float, horizon: float) -> np.ndarray:
+    settings = np.empty(3)
+    settings[FAULT_TIME] = np.nan if fault_time is None else fault_time
+    settings[BAND] = band
+    settings[LAST_QUARTER_START] = 0.75 * horizon
+    return settings
+
+
 @numba.njit(cache=True, inline="always")
-def accumulate(k, t, error, u, ua, eps_hat, settings, outputs, inputs):
+def accumulate(k, t, error, u, ua, limit, settings, outputs, inputs):
     """Add sample ``k`` (time ``t``) to the accumulators; see the module docstring for the formulas."""
     t_fault = settings[FAULT_TIME]  # nan when there is no fault
     after = t >= t_fault
@@ -92,7 +112,14 @@ def accumulate(k, t, error, u, ua, eps_hat, settings, outputs, inputs):
         row[PREVIOUS_U] = u[i]
         if after:
             row[PEAK_U_AFTER] = max(row[PEAK_U_AFTER], abs(u[i]))
-        row[EPS_HAT_LAST] = eps_hat[i]
+        if abs(u[i]) > limit[i]:
+            row[SATURATED] += 1.0
+        delivered = min(max(u[i], -limit[i]), limit[i])
+        us2 = delivered * delivered
+        row[SUM_US2] += us2
+        if k == 0:
+            row[FIRST_US2] = us2
+        row[LAST_US2] = us2
 
 
 def _root_mean(total: float, count: float) -> float:
@@ -100,7 +127,7 @@ def _root_mean(total: float, count: float) -> float:
 
 
 def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float, fault_time: float | None,
-             complete: bool, output_names, input_names) -> tuple[dict, dict]:
+             complete: bool, output_names, input_names, final_states=None) -> tuple[dict, dict]:
     """``(per-output, per-input)`` metric dictionaries from the accumulators."""
     per_output = {}
     for name, row in zip(output_names, outputs):
@@ -133,20 +160,26 @@ def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float
             "u_rms": _root_mean(row[SUM_U2], samples),
             "ua_peak": float(row[PEAK_UA]) if samples else math.nan,
             "chattering": float(row[VARIATION]) / ((samples - 1) * dt) if samples > 1 else 0.0,
-            "eps_hat_final": float(row[EPS_HAT_LAST]) if samples else math.nan,
+            "saturated_time": float(row[SATURATED]) * dt,
+            "energy": dt * (row[SUM_US2] - 0.5 * (row[FIRST_US2] + row[LAST_US2])) if samples > 1 else 0.0,
         }
+        for state, values in (final_states or {}).items():
+            entry[f"{state}_final"] = float(values[len(per_input)]) if samples else math.nan
         if fault_time is not None:
             entry["u_peak_after_fault"] = float(row[PEAK_U_AFTER])
         per_input[name] = entry
     return per_output, per_input
 
 
-def metrics_dict(scenario, plant, outputs, inputs, samples: int, diverged_at: float | None) -> dict:
-    """The JSON-ready metrics of one run (see the module docstring)."""
+def metrics_dict(scenario, plant, outputs, inputs, samples: int, diverged_at: float | None,
+                 final_states: dict | None = None) -> dict:
+    """The JSON-ready metrics of one run (see the module docstring); ``final_states`` maps a
+    controller state to its values (one per input) at the last sample."""
     fault_time = scenario.metrics.fault_time
     per_output, per_input = finalize(outputs, inputs, samples=samples, dt=scenario.sim.dt,
                                      fault_time=fault_time, complete=diverged_at is None,
-                                     output_names=plant.output_names, input_names=plant.input_names)
+                                     output_names=plant.output_names, input_names=plant.input_names,
+                                     final_states=final_states)
     return {
         "scenario": scenario.name,
         "bounded": diverged_at is None,

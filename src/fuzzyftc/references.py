@@ -22,9 +22,22 @@ SINE, CONSTANT = range(2)
 KIND, AMPLITUDE, FREQUENCY, PHASE, OFFSET = range(5)
 
 
+def pack_references(reference, q: int) -> np.ndarray:
+    """The ``(q, 5)`` array the loop takes, from a validated ``[reference]`` section."""
+
+    def per_output(value):
+        return list(value) if isinstance(value, list) else [value] * q
+
+    return np.column_stack([
+        [KINDS.index(k) for k in per_output(reference.kind)],
+        per_output(reference.amplitude), per_output(reference.frequency),
+        per_output(reference.phase), per_output(reference.offset),
+    ]).astype(np.float64)
+
+
 @numba.njit(cache=True, inline="always")
 def reference_derivatives(signals, i, t, count, out):
-    """``out[j] = d^j y_di / dt^j`` at ``t`` for ``j < count`` (one sine and one cosine)."""
+    """``out[i, j] = d^j y_di / dt^j`` at ``t`` for ``j < count`` (one sine and one cosine)."""
     w = signals[i, FREQUENCY]
     angle = w * t + signals[i, PHASE]
     sine = signals[i, AMPLITUDE] * math.sin(angle) if signals[i, KIND] == SINE else 0.0
@@ -33,9 +46,9 @@ def reference_derivatives(signals, i, t, count, out):
     for j in range(count):
         phase = j % 4  # derivatives of sin cycle: sin, cos, -sin, -cos
         base = sine if phase % 2 == 0 else cosine
-        out[j] = scale * (base if phase < 2 else -base)
+        out[i, j] = scale * (base if phase < 2 else -base)
         scale *= w
-    out[0] += signals[i, OFFSET]
+    out[i, 0] += signals[i, OFFSET]
 
 
 def reference_values(signals: np.ndarray, t: np.ndarray, order: int = 0) -> np.ndarray:

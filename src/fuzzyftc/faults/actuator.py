@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -63,13 +64,24 @@ class ActuatorFault:
     stuck: bool = False
 
 
-def pack_actuator_faults(faults: list[ActuatorFault], table: ProgramTable) -> dict[str, np.ndarray]:
+class ActuatorFaults(NamedTuple):
+    """The actuator faults of a run as the compiled loop takes them."""
+
+    target: np.ndarray  # (F,) int: actuator index or ALL_TARGETS
+    start: np.ndarray  # (F,) active for start <= t_k < end
+    end: np.ndarray  # (F,)
+    rho: np.ndarray  # (F,) int: program of rho in the ProgramTable, -1 for none (1)
+    ubar: np.ndarray  # (F,) int: program of ubar, -1 for none (0)
+    stuck: np.ndarray  # (F,) int: 1 for a stuck actuator
+
+
+def pack_actuator_faults(faults: list[ActuatorFault], table: ProgramTable) -> ActuatorFaults:
     """Arrays for the kernel: targets, windows, program indices (-1 for none), stuck flags."""
-    return {
-        "target": np.array([f.target for f in faults], np.int64),
-        "start": np.array([f.start for f in faults], np.float64),
-        "end": np.array([f.end for f in faults], np.float64),
-        "rho": np.array([table.add(f.rho) if f.rho is not None else -1 for f in faults], np.int64),
-        "ubar": np.array([table.add(f.ubar) if f.ubar is not None else -1 for f in faults], np.int64),
-        "stuck": np.array([int(f.stuck) for f in faults], np.int64),
-    }
+    return ActuatorFaults(
+        target=np.array([f.target for f in faults], np.int64),
+        start=np.array([f.start for f in faults], np.float64),
+        end=np.array([f.end for f in faults], np.float64),
+        rho=np.array([table.add(f.rho) if f.rho is not None else -1 for f in faults], np.int64),
+        ubar=np.array([table.add(f.ubar) if f.ubar is not None else -1 for f in faults], np.int64),
+        stuck=np.array([int(f.stuck) for f in faults], np.int64),
+    )

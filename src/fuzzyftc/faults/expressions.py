@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -262,6 +263,15 @@ def evaluate_program(ops, args, start, stop, variables, stack):
     return stack[0]
 
 
+class Programs(NamedTuple):
+    """Many programs concatenated, as the compiled loop takes them: program ``p`` is
+    ``ops[bounds[p]:bounds[p + 1]]`` with its ``args``."""
+
+    ops: np.ndarray  # int
+    args: np.ndarray  # float
+    bounds: np.ndarray  # int
+
+
 class ProgramTable:
     """Many programs concatenated into the flat arrays the kernel takes."""
 
@@ -276,7 +286,7 @@ class ProgramTable:
         self.bounds.append(self.bounds[-1] + program.ops.size)
         return len(self.bounds) - 2
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def arrays(self) -> Programs:
         ops = np.concatenate(self.ops) if self.ops else np.zeros(0, np.int64)
         args = np.concatenate(self.args) if self.args else np.zeros(0)
-        return ops.astype(np.int64), args.astype(np.float64), np.asarray(self.bounds, np.int64)
+        return Programs(ops.astype(np.int64), args.astype(np.float64), np.asarray(self.bounds, np.int64))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,11 +35,23 @@ class SensorFault:
     value: float = 0.0
 
 
-def pack_sensor_faults(faults: list[SensorFault]) -> dict[str, np.ndarray]:
-    return {
-        "target": np.array([f.target for f in faults], np.int64),
-        "kind": np.array([KINDS.index(f.kind) for f in faults], np.int64),
-        "start": np.array([f.start for f in faults], np.float64),
-        "end": np.array([f.end for f in faults], np.float64),
-        "value": np.array([f.value for f in faults], np.float64),
-    }
+class SensorFaults(NamedTuple):
+    """The sensor faults of a run as the compiled loop takes them."""
+
+    target: np.ndarray  # (F,) int: state index
+    kind: np.ndarray  # (F,) int: BIAS ... STUCK
+    start: np.ndarray  # (F,)
+    end: np.ndarray  # (F,)
+    value: np.ndarray  # (F,)
+    unit_noise: np.ndarray  # (steps + 1, F) standard normal draws for NOISE faults, or (1, F) zeros
+
+
+def pack_sensor_faults(faults: list[SensorFault], unit_noise: np.ndarray) -> SensorFaults:
+    return SensorFaults(
+        target=np.array([f.target for f in faults], np.int64),
+        kind=np.array([KINDS.index(f.kind) for f in faults], np.int64),
+        start=np.array([f.start for f in faults], np.float64),
+        end=np.array([f.end for f in faults], np.float64),
+        value=np.array([f.value for f in faults], np.float64),
+        unit_noise=unit_noise,
+    )

@@ -1,6 +1,7 @@
 """Plants in the paper's form (1): the built-in ones and a registry for users' own."""
 
-from .base import PLANT_FUNCTION_TYPE, PLANT_SIGNATURE, Plant, PlantDynamics, plant_dynamics
+from .base import PLANT_FUNCTION_TYPE, PLANT_SIGNATURE, Plant, PlantData, PlantDynamics, plant_dynamics
+from .double_integrator import DOUBLE_INTEGRATOR
 from .single_pendulum import SINGLE_PENDULUM
 from .two_pendulums import TWO_PENDULUMS
 
@@ -28,8 +29,9 @@ def plant_names() -> list[str]:
 
 register_plant(TWO_PENDULUMS)
 register_plant(SINGLE_PENDULUM)
+register_plant(DOUBLE_INTEGRATOR)
 
 __all__ = [
-    "PLANT_FUNCTION_TYPE", "PLANT_SIGNATURE", "Plant", "PlantDynamics", "plant_dynamics", "register_plant",
-    "get_plant", "plant_names", "TWO_PENDULUMS", "SINGLE_PENDULUM",
+    "PLANT_FUNCTION_TYPE", "PLANT_SIGNATURE", "Plant", "PlantData", "PlantDynamics", "plant_dynamics", "register_plant",
+    "get_plant", "plant_names", "TWO_PENDULUMS", "SINGLE_PENDULUM", "DOUBLE_INTEGRATOR",
 ]

@@ -23,7 +23,7 @@ plant: the kernel calls the plant through a function pointer and is not recompil
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numba
 import numpy as np
@@ -39,6 +39,15 @@ PLANT_SIGNATURE = types.void(
     types.float64[::1],
 )
 PLANT_FUNCTION_TYPE = types.FunctionType(PLANT_SIGNATURE)
+
+
+class PlantData(NamedTuple):
+    """A plant as the compiled loop (and a model-based controller) sees it, eq. (1)."""
+
+    dynamics: Any  # the compiled f(t, x, u, params, out) of PLANT_SIGNATURE
+    params: np.ndarray  # (p,) packed parameters (Plant.pack_params)
+    orders: np.ndarray  # (q,) int: n_i
+    offsets: np.ndarray  # (q,) int: index of x_i1 in the state
 
 
 class PlantDynamics:
@@ -175,6 +184,11 @@ class Plant:
     @property
     def output_names(self) -> tuple[str, ...]:
         return tuple(f"y{i + 1}" for i in range(self.q))
+
+    def pack(self, params: dict[str, float | str]) -> PlantData:
+        """The plant with ``params`` for the compiled loop."""
+        return PlantData(self.compiled_dynamics, self.pack_params(params), np.asarray(self.orders, np.int64),
+                         np.asarray(self.offsets, np.int64))
 
     def pack_params(self, params: dict[str, float | str]) -> np.ndarray:
         """Parameters in the order of ``defaults``, string choices replaced by their index.

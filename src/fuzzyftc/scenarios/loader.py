@@ -10,6 +10,7 @@ from typing import Any, Iterable, Mapping
 import tomli_w
 from pydantic import BaseModel, ValidationError
 
+from ..controllers import DEFAULT_KIND, get_controller
 from .model import Scenario
 
 
@@ -100,25 +101,51 @@ def _format_location(loc: tuple) -> str:
     return out
 
 
-def _allowed_keys(loc: tuple) -> list[str]:
-    """Field names of the section at ``loc`` (for 'unknown key' messages)."""
-    model: type[BaseModel] = Scenario
+def _section_model(model: type[BaseModel], part, raw) -> type[BaseModel] | None:
+    """The model of field ``part`` of ``model`` (the named kind's section for ``controller``)."""
+    if model is Scenario and part == "controller":
+        kind = raw.get("kind", DEFAULT_KIND) if isinstance(raw, Mapping) else DEFAULT_KIND
+        try:
+            return get_controller(kind).Config
+        except (KeyError, TypeError):
+            return None
+    field = model.model_fields.get(part)
+    if field is None:
+        return None
+    annotation = field.annotation
+    args = getattr(annotation, "__args__", ()) or (annotation,)
+    for arg in args:  # list[Section] and Section | None
+        for candidate in (getattr(arg, "__args__", ()) or (arg,)):
+            if isinstance(candidate, type) and issubclass(candidate, BaseModel):
+                return candidate
+    return None
+
+
+def _allowed_keys(loc: tuple, raw) -> tuple[list[str], str]:
+    """Field names of the section at ``loc`` and what names it (for 'unknown key' messages)."""
+    model: type[BaseModel] | None = Scenario
+    node = raw
+    what = ""
     for part in loc[:-1]:
+        node = node[part] if isinstance(node, (Mapping, list)) and _has(node, part) else None
         if isinstance(part, int):
             continue
-        field = model.model_fields.get(part)
-        if field is None:
-            return []
-        annotation = field.annotation
-        args = getattr(annotation, "__args__", ()) or (annotation,)
-        nxt = next((a for a in args if isinstance(a, type) and issubclass(a, BaseModel)), None)
-        if nxt is None:
-            return []
-        model = nxt
-    return list(model.model_fields)
+        if model is Scenario and part == "controller":
+            kind = node.get("kind", DEFAULT_KIND) if isinstance(node, Mapping) else DEFAULT_KIND
+            what = f" of controller kind {kind!r}"
+        model = _section_model(model, part, node)
+        if model is None:
+            return [], ""
+    return list(model.model_fields), what
 
 
-def format_validation_error(label: str, exc: ValidationError) -> str:
+def _has(node, part) -> bool:
+    if isinstance(node, Mapping):
+        return part in node
+    return isinstance(part, int) and 0 <= part < len(node)
+
+
+def format_validation_error(label: str, exc: ValidationError, raw=None) -> str:
     """One line per problem, naming the key, the bad value and what is allowed."""
     lines = []
     for err in exc.errors(include_url=False):
@@ -126,8 +153,9 @@ def format_validation_error(label: str, exc: ValidationError) -> str:
         where = _format_location(loc)
         msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
-            allowed = _allowed_keys(loc)
-            lines.append(f"{label}: unknown key {where!r}" + (f"; allowed here: {', '.join(allowed)}" if allowed else ""))
+            allowed, what = _allowed_keys(loc, raw or {})
+            lines.append(f"{label}: unknown key {where!r}{what}"
+                         + (f"; allowed here: {', '.join(allowed)}" if allowed else ""))
         elif not loc or isinstance(err.get("input"), dict):
             lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
         else:
@@ -155,9 +183,25 @@ def load_scenario(name_or_path: str | Path, overrides: Iterable[str] | Mapping[s
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{label}: TOML syntax error: {exc}") from None
-    for key, value in parse_overrides(overrides).items():
-        _apply_override(raw, key, value, label)
+    apply_overrides(raw, parse_overrides(overrides), label)
     return validate_scenario(raw, label)
+
+
+def apply_overrides(raw: dict, overrides: Mapping[str, Any], label: str = "scenario") -> dict:
+    """Apply dotted overrides to a raw scenario mapping, in place.
+
+    Setting ``controller.kind`` to another kind starts a fresh ``[controller]`` section of that
+    kind (the old kind's keys are not the new one's); it is applied before the other overrides,
+    so ``controller.kind=pid`` and ``controller.kp=50`` work in either order.
+    """
+    items = sorted(overrides.items(), key=lambda item: item[0] != "controller.kind")
+    for key, value in items:
+        if key == "controller.kind":
+            current = raw.get("controller") if isinstance(raw.get("controller"), dict) else {}
+            if current.get("kind", DEFAULT_KIND) != value:
+                raw["controller"] = {}
+        _apply_override(raw, key, value, label)
+    return raw
 
 
 def validate_scenario(raw: Mapping[str, Any], label: str = "scenario") -> Scenario:
@@ -165,7 +209,7 @@ def validate_scenario(raw: Mapping[str, Any], label: str = "scenario") -> Scenar
     try:
         return Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise ScenarioError(format_validation_error(label, exc)) from None
+        raise ScenarioError(format_validation_error(label, exc, raw)) from None
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:

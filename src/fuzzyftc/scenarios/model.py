@@ -8,78 +8,23 @@ reruns to the identical result. Code past this point trusts it.
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Any, Literal
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, create_model, field_validator, model_validator
 
-from ..controllers.daffttc import ROBUST_TERMS, lyapunov_matrix
+from ..config_types import (NonNegative, NumberOrExpression, Positive, PositiveOrList, Real, RealOrList, Section,
+                            real)
+from ..controllers import DEFAULT_KIND, ControllerConfig, controller_kinds, get_controller
 from ..faults import actuator as actuator_faults
 from ..faults import sensor as sensor_faults
 from ..faults.expressions import ExpressionError, compile_expression
 from ..filters.butterworth import ORDERS
 from ..plants import get_plant, plant_names
 from ..references import KINDS as REFERENCE_KINDS
-from ..simulation.kernel import MODES
-
-
-def _real(value):
-    """A finite real number (``true``/``false`` and strings are not numbers)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _positive(value):
-    if value <= 0:
-        raise ValueError(f"must be > 0, got {value!r}")
-    return value
-
-
-def _non_negative(value):
-    if value < 0:
-        raise ValueError(f"must be >= 0, got {value!r}")
-    return value
-
-
-def _real_or_list(value):
-    """A number, or a list of numbers (one per subsystem / output / state)."""
-    if isinstance(value, list):
-        if not value:
-            raise ValueError("expected a number or a non-empty list of numbers, got []")
-        return [_real(v) for v in value]
-    return _real(value)
-
-
-def _number_or_expression(value):
-    """A number, or an expression string checked later against the plant's names."""
-    if isinstance(value, str):
-        if not value.strip():
-            raise ValueError("expected a number or an expression, got an empty string")
-        return value
-    return _real(value)
-
-
-def _matrix(value):
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
-        raise ValueError(f"expected a square matrix of finite numbers, got {value!r}")
-    return value
-
-
-Real = Annotated[float, BeforeValidator(_real)]
-Positive = Annotated[float, BeforeValidator(_real), AfterValidator(_positive)]
-NonNegative = Annotated[float, BeforeValidator(_real), AfterValidator(_non_negative)]
-RealOrList = Annotated[Any, BeforeValidator(_real_or_list)]
-NumberOrExpression = Annotated[Any, BeforeValidator(_number_or_expression)]
-
-
-class Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=False, allow_inf_nan=False)
-
+from ..simulation.structures import MODES
 
 class PlantConfig(Section):
     """``[plant]``: which plant, its parameters and initial state."""
@@ -128,33 +73,28 @@ class FilterConfig(Section):
         return self
 
 
-class ControllerConfig(Section):
-    """``[controller]``: DAFFTTC gains (Table 3; A2, A3).
+def controller_section(value) -> ControllerConfig:
+    """The ``[controller]`` section of the kind it names (``daffttc`` when it names none)."""
+    if isinstance(value, ControllerConfig):
+        return value
+    if value is None:
+        value = {}
+    if not isinstance(value, dict):
+        raise ValueError(f"expected a table with a 'kind' (one of {', '.join(controller_kinds())}), got {value!r}")
+    kind = value.get("kind", DEFAULT_KIND)
+    if not isinstance(kind, str) or kind not in controller_kinds():
+        # a pydantic error at controller.kind listing the kinds (a registry, so built here)
+        create_model("ControllerKind", __config__=ConfigDict(extra="ignore"),
+                     kind=(Literal[tuple(controller_kinds())], ...)).model_validate(value)
+    return get_controller(kind).Config.model_validate({**value, "kind": kind})
 
-    ``K = [k_n, ..., k_1]``: the last row of the error-dynamics matrix ``A`` (26) is ``-K``
-    (for n = 2, ``[k2, k1]``); a list of lists gives one per subsystem. By default every
-    subsystem gets the poles the A2 study chose for the paper presets, an n-fold pole at
-    ``-DEFAULT_POLE``: the coefficients of ``(s + 0.75)^n``. ``Q`` is a number ``q``
-    meaning ``q I``, a matrix, or a list of either, one per subsystem.
-    """
 
-    K: list[Any] | None = None
-    Q: Any = 10.0
-    gamma: Positive = 2.0
-    eta: Positive = 1.5
-    delta0: Positive = 1.5
-    eps_hat0: NonNegative = 0.0
-    sigma0: Real = 1.5
-    theta0: Real = 0.0
-    robust_term: Literal[ROBUST_TERMS] = "sign"
-    boundary_width: Positive = 2.0  # see docs/reproduction.md: 0.05 still chatters at dt = 0.01
+class ActuatorConfig(Section):
+    """``[actuator]``: the range of the actuators. ``limit`` (one number, or one per input)
+    saturates the controller's command to ``[-limit, limit]`` before the faults act; every
+    controller sees the same limit. None: no limit."""
 
-    DEFAULT_POLE: ClassVar[float] = 0.75
-
-    def per_subsystem(self, q: int) -> tuple[list, list]:
-        """``(K_i, Q_i)`` of every subsystem, from the shorthand forms above."""
-        Ks = self.K if self.K and isinstance(self.K[0], list) else [self.K] * q
-        return Ks, _per_subsystem_Q(self.Q, q)
+    limit: PositiveOrList | None = None
 
 
 class DisturbanceConfig(Section):
@@ -276,13 +216,19 @@ class Scenario(Section):
     reference: ReferenceConfig = Field(default_factory=ReferenceConfig)
     fuzzy: FuzzyConfig = Field(default_factory=FuzzyConfig)
     filter: FilterConfig = Field(default_factory=FilterConfig)
-    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    controller: Any = Field(default_factory=lambda: controller_section({}))
+    actuator: ActuatorConfig = Field(default_factory=ActuatorConfig)
     disturbance: DisturbanceConfig = Field(default_factory=DisturbanceConfig)
     measurement_noise: MeasurementNoiseConfig = Field(default_factory=MeasurementNoiseConfig)
     faults: list[ActuatorFaultConfig] = Field(default_factory=list)
     sensor_faults: list[SensorFaultConfig] = Field(default_factory=list)
     sim: SimConfig = Field(default_factory=SimConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+
+    @field_validator("controller", mode="before")
+    @classmethod
+    def _controller_kind(cls, value):
+        return controller_section(value)
 
     @model_validator(mode="after")
     def _resolve_against_plant(self):
@@ -309,7 +255,9 @@ class Scenario(Section):
         for key in ("kind", "amplitude", "frequency", "phase", "offset"):
             _per_item(f"reference.{key}", getattr(self.reference, key), plant.q, "outputs")
         self._check_fuzzy(plant)
-        self._check_controller(plant)
+        self.controller = get_controller(self.controller.kind).resolve(self.controller, plant)
+        if self.actuator.limit is not None:
+            _per_item("actuator.limit", self.actuator.limit, plant.q, "inputs")
         for key in ("mean", "variance"):
             _per_item(f"disturbance.{key}", getattr(self.disturbance, key), plant.q, "subsystems")
             _per_item(f"measurement_noise.{key}", getattr(self.measurement_noise, key), plant.n_states, "states")
@@ -347,7 +295,7 @@ class Scenario(Section):
                     raise ValueError(f"plant.params.{key} = {value!r}: allowed: {', '.join(plant.choices[key])}")
             else:
                 try:
-                    _real(value)
+                    real(value)
                 except ValueError as exc:
                     raise ValueError(f"plant.params.{key}: {exc}") from None
         self.plant.params = {**plant.defaults, **self.plant.params}
@@ -366,43 +314,21 @@ class Scenario(Section):
         (fz.filtered_centers,), (fz.filtered_widths,) = _sets(
             "fuzzy.filtered_centers", "fuzzy.filtered_widths", fz.filtered_centers, fz.filtered_widths, 1)
 
-    def _check_controller(self, plant):
-        c = self.controller
-        if c.K is None:
-            Ks = [np.poly(np.full(n, -c.DEFAULT_POLE))[:0:-1].tolist() for n in plant.orders]
-            c.K = Ks[0] if len({*plant.orders}) == 1 else Ks
-        Ks, Qs = c.per_subsystem(plant.q)
-        if len(Ks) != plant.q:
-            raise ValueError(f"controller.K: {len(Ks)} rows for {plant.q} subsystems")
-        for i, (K, Q, n) in enumerate(zip(Ks, Qs, plant.orders)):
-            try:
-                K = [_real(v) for v in K]
-            except (ValueError, TypeError) as exc:
-                raise ValueError(f"controller.K = {c.K!r}: {exc}") from None
-            if len(K) != n:
-                raise ValueError(f"controller.K = {c.K!r}: subsystem {i + 1} has order {n}, so K needs {n} "
-                                 f"entries [k{n}, ..., k1]")
-            try:
-                Q = _matrix(Q) if isinstance(Q, list) else _real(Q)
-            except ValueError as exc:
-                raise ValueError(f"controller.Q = {c.Q!r}: {exc}") from None
-            try:
-                lyapunov_matrix(K, Q)
-            except ValueError as exc:
-                key = "controller.K" if str(exc).startswith("K") else "controller.Q"
-                raise ValueError(f"{key}: {exc}") from None
+    def initial_state(self) -> np.ndarray:
+        """``x(0)``, with expression entries (``"pi/6"``) evaluated."""
+        return np.array([float(v) if not isinstance(v, str) else _constant(v) for v in self.plant.x0])
+
+    def actuator_limits(self, q: int) -> np.ndarray:
+        """``(q,)`` actuator limits, ``inf`` where there is none."""
+        limit = self.actuator.limit
+        if limit is None:
+            return np.full(q, np.inf)
+        return np.asarray(limit if isinstance(limit, list) else [limit] * q, dtype=np.float64)
 
 
-def _per_subsystem_Q(Q, q):
-    """``Q`` per subsystem. A number or a matrix (a list of lists of numbers) serves every
-    subsystem; a list of numbers, or a list mixing numbers and matrices, gives one per subsystem."""
-    if not isinstance(Q, list):
-        return [Q] * q
-    if all(isinstance(row, list) and all(not isinstance(v, list) for v in row) for row in Q):
-        return [Q] * q  # one matrix
-    if len(Q) != q:
-        raise ValueError(f"controller.Q = {Q!r}: a list of Q's needs one per subsystem ({q})")
-    return Q
+@functools.lru_cache(maxsize=1024)
+def _constant(source: str) -> float:
+    return compile_expression(source, {})(np.zeros(1))
 
 
 def _compile(key, value, variables, indexed=None):
@@ -425,7 +351,7 @@ def _sets(ckey, wkey, centers, widths, n_inputs):
     if len(rows) != n_inputs:
         raise ValueError(f"{ckey}: {len(rows)} lists of centres for {n_inputs} inputs")
     try:
-        rows = [[_real(v) for v in row] for row in rows]
+        rows = [[real(v) for v in row] for row in rows]
     except (ValueError, TypeError) as exc:
         raise ValueError(f"{ckey}: {exc}") from None
     if isinstance(widths, list) and widths and isinstance(widths[0], list):

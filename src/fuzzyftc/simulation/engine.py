@@ -1,9 +1,9 @@
 """The public entries: validate (already done by the scenario), seed, allocate, run the kernel.
 
-:func:`simulate` turns a resolved :class:`~fuzzyftc.scenarios.Scenario` into the flat arrays of
-:func:`~fuzzyftc.simulation.kernel.closed_loop`, draws every random number up front from the
-scenario's seed, runs the compiled loop once and wraps its logs in a
-:class:`~fuzzyftc.simulation.result.SimulationResult`. :func:`simulate_batch` does the same for
+:func:`compile_scenario` turns a resolved :class:`~fuzzyftc.scenarios.Scenario` into the named
+structures of :func:`~fuzzyftc.simulation.kernel.closed_loop`, drawing every random number up
+front from the scenario's seed; :func:`simulate` runs the compiled loop once and wraps its logs in
+a :class:`~fuzzyftc.simulation.result.SimulationResult`. :func:`simulate_batch` does the same for
 many scenarios on a pool of threads (the kernel releases the GIL), keeping full trajectories,
 decimated ones, or metrics only.
 """
@@ -14,21 +14,23 @@ import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Literal, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Literal, Sequence
 
 import numpy as np
 
-from ..controllers.daffttc import ROBUST_TERMS, lyapunov_matrix
+from ..controllers import Controller, get_controller
+from ..controllers.base import is_builtin
 from ..faults.actuator import ALL_TARGETS, ActuatorFault, pack_actuator_faults
 from ..faults.disturbance import gaussian_samples
-from ..faults.expressions import ProgramTable, compile_expression
+from ..faults.expressions import MAX_STACK, ProgramTable, compile_expression
 from ..faults.sensor import SensorFault, pack_sensor_faults
 from ..filters.butterworth import ButterworthFilter
-from ..plants import Plant, get_plant
-from ..references import KINDS as REFERENCE_KINDS
-from ..metrics import BAND, FAULT_TIME, LAST_QUARTER_START, new_accumulators
-from .kernel import MODES, closed_loop
-from .result import LOG_FIELDS, RunSummary, SimulationResult
+from ..metrics import MetricState, metric_settings, new_accumulators
+from ..plants import Plant, PlantData, get_plant
+from ..references import pack_references
+from .kernel import kernel_for
+from .result import RunSummary, SimulationResult
+from .structures import MODES, STATUS_SIZE, Logs, LoopInputs, SimSettings, Work
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenarios.model import Scenario
@@ -36,19 +38,29 @@ if TYPE_CHECKING:  # pragma: no cover
 
 @dataclass
 class CompiledScenario:
-    """Everything the kernel takes for one scenario, plus what the result needs to be read."""
+    """Everything the kernel takes for one scenario, plus what the result needs to be read.
+
+    The controller's data holds its mutable states; :func:`run_compiled` runs a fresh copy, so a
+    compiled scenario can be run any number of times.
+    """
 
     scenario: "Scenario"
     plant: Plant
-    args: tuple
-    reference: np.ndarray
-    disturbance: np.ndarray
+    controller: Controller
+    plant_data: PlantData
+    controller_data: Any
+    loop: LoopInputs
+    Z0: np.ndarray
+    state_blocks: tuple  # the controller's StateBlocks, in Z order
     steps: int
-    metric_settings: np.ndarray
 
+    @property
+    def reference(self) -> np.ndarray:
+        return self.loop.reference
 
-def _per_item(value, count) -> list:
-    return list(value) if isinstance(value, list) else [value] * count
+    @property
+    def disturbance(self) -> np.ndarray:
+        return self.loop.disturbance
 
 
 @functools.lru_cache(maxsize=4096)
@@ -58,18 +70,6 @@ def _cached_program(source, state_names: tuple, input_names: tuple):
              **{u: 1 + len(state_names) + i for i, u in enumerate(input_names)}}
     indexed = {"x": (1, len(state_names)), "u": (1 + len(state_names), len(input_names))}
     return compile_expression(source, names, indexed)
-
-
-@functools.lru_cache(maxsize=1024)
-def _cached_constant(source: str) -> float:
-    return compile_expression(source, {})(np.zeros(1))
-
-
-@functools.lru_cache(maxsize=1024)
-def _cached_p_last(K: tuple, Q) -> np.ndarray:
-    """``P B`` of eq. (27) for one subsystem (``Q`` a number or a tuple of rows)."""
-    P = lyapunov_matrix(list(K), np.asarray(Q, dtype=float))
-    return P[:, -1].copy()
 
 
 @functools.lru_cache(maxsize=64)
@@ -115,28 +115,8 @@ def _sensor_faults(scenario: "Scenario", plant: Plant) -> list[SensorFault]:
     return faults
 
 
-def _fuzzy_layout(scenario: "Scenario", plant: Plant):
-    """Per-subsystem fuzzy inputs and sets, padded to common shapes."""
-    fz = scenario.fuzzy
-    sources = [plant.state_names.index(name) for name in fz.states]
-    centers = list(fz.centers)
-    widths = list(fz.widths)
-    if fz.inputs == "state+filtered":  # A4: the subsystem's own filtered control u_fi
-        sources.append(-1)
-        centers.append(fz.filtered_centers)
-        widths.append(fz.filtered_widths)
-    q, d = plant.q, len(sources)
-    m_max = max(len(c) for c in centers)
-    src = np.tile(np.asarray(sources, np.int64), (q, 1))
-    n_inputs = np.full(q, d, np.int64)
-    n_sets = np.tile(np.asarray([len(c) for c in centers], np.int64), (q, 1))
-    c_arr = np.zeros((q, d, m_max))
-    s_arr = np.ones((q, d, m_max))
-    for j, (c, s) in enumerate(zip(centers, widths)):
-        c_arr[:, j, : len(c)] = c
-        s_arr[:, j, : len(s)] = s
-    # one [fuzzy] layout for every subsystem: the same rule count, theta a (q, N) matrix
-    return (src, n_inputs, n_sets, c_arr, s_arr), int(np.prod(n_sets[0]))
+def _per_item(value, count) -> list:
+    return list(value) if isinstance(value, list) else [value] * count
 
 
 def compile_scenario(scenario: "Scenario") -> CompiledScenario:
@@ -144,40 +124,13 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     plant = get_plant(scenario.plant.name)
     q, n = plant.q, plant.n_states
     steps = scenario.sim.steps
-    params = plant.pack_params(scenario.plant.params)
-    orders = np.asarray(plant.orders, np.int64)
-    offsets = np.asarray(plant.offsets, np.int64)
-    x0 = np.array([float(v) if not isinstance(v, str) else _cached_constant(v) for v in scenario.plant.x0])
-
-    ref = scenario.reference
-    kinds = _per_item(ref.kind, q)
-    reference = np.column_stack([
-        [REFERENCE_KINDS.index(k) for k in kinds],
-        _per_item(ref.amplitude, q), _per_item(ref.frequency, q),
-        _per_item(ref.phase, q), _per_item(ref.offset, q),
-    ]).astype(np.float64)
-
-    ctrl = scenario.controller
-    Ks, Qs = ctrl.per_subsystem(q)
-    p_last = np.zeros((q, int(orders.max())))
-    for i, (K, Q) in enumerate(zip(Ks, Qs)):
-        Q_key = tuple(map(tuple, Q)) if isinstance(Q, list) else float(Q)
-        p_last[i, : orders[i]] = _cached_p_last(tuple(K), Q_key)  # P_i B_i from eq. (27)
-    gains = np.tile([ctrl.gamma, ctrl.eta, ctrl.delta0, ROBUST_TERMS.index(ctrl.robust_term),
-                     ctrl.boundary_width], (q, 1)).astype(np.float64)
-
-    fuzzy, n_rules = _fuzzy_layout(scenario, plant)
-    # one basis serves every subsystem when all have the same inputs and sets (no u_fi input)
-    shared_basis = scenario.fuzzy.inputs == "state"
-    filter_den = _cached_filter_denominator(scenario.filter.order, scenario.filter.cutoff)
+    controller = get_controller(scenario.controller.kind)
+    config = scenario.controller
     nf = scenario.filter.order
 
     table = ProgramTable()
     actuator = pack_actuator_faults(_actuator_faults(scenario, plant), table)
-    actuator_args = (actuator["target"], actuator["start"], actuator["end"], actuator["rho"],
-                     actuator["ubar"], actuator["stuck"])
     sensor_list = _sensor_faults(scenario, plant)
-    sensor = pack_sensor_faults(sensor_list)
 
     # independent streams, so that switching one noise source on does not shift the others;
     # a source that is constant is passed as one row, which the loop broadcasts
@@ -193,27 +146,55 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
                                          _per_item(noise_cfg.variance, n), noise_cfg.clip or np.inf)
     unit_noise = (streams[2].standard_normal((steps + 1, len(sensor_list)))
                   if any(f.kind == "noise" for f in sensor_list) else np.zeros((1, len(sensor_list))))
-    sensor_args = (sensor["target"], sensor["kind"], sensor["start"], sensor["end"], sensor["value"], unit_noise)
 
-    Z0 = np.concatenate([x0, np.zeros(q * nf), np.full(q, ctrl.eps_hat0), np.full(q, ctrl.sigma0)])
-    Theta0 = np.full((q, n_rules), ctrl.theta0)
-    sim = (float(scenario.sim.dt), int(steps), MODES.index(scenario.sim.mode), int(scenario.sim.substeps),
-           float(scenario.sim.divergence_bound))
-    args = (plant.compiled_dynamics, params, orders, offsets, reference, p_last, gains, fuzzy, shared_basis,
-            filter_den, actuator_args, table.arrays(), sensor_args, disturbance, measurement_noise, Z0,
-            Theta0, sim)
-    fault_time = scenario.metrics.fault_time
-    metric_settings = np.empty(3)
-    metric_settings[FAULT_TIME] = np.nan if fault_time is None else fault_time
-    metric_settings[BAND] = scenario.metrics.band
-    metric_settings[LAST_QUARTER_START] = 0.75 * scenario.sim.T
-    return CompiledScenario(scenario, plant, args, reference, disturbance, steps, metric_settings)
+    sim = SimSettings(dt=float(scenario.sim.dt), steps=int(steps), mode=MODES.index(scenario.sim.mode),
+                      substeps=int(scenario.sim.substeps), bound=float(scenario.sim.divergence_bound), log_every=0)
+    loop = LoopInputs(
+        reference=pack_references(scenario.reference, q),
+        filter_den=_cached_filter_denominator(nf, scenario.filter.cutoff),
+        limit=scenario.actuator_limits(q), actuator=actuator, programs=table.arrays(),
+        sensor=pack_sensor_faults(sensor_list, unit_noise), disturbance=disturbance,
+        measurement_noise=measurement_noise, sim=sim,
+    )
+    Z0 = np.concatenate([scenario.initial_state(), np.zeros(q * nf),
+                         controller.initial_states(config, scenario, plant)])
+    return CompiledScenario(
+        scenario=scenario, plant=plant, controller=controller, plant_data=plant.pack(scenario.plant.params),
+        controller_data=controller.pack(config, scenario, plant), loop=loop, Z0=Z0,
+        state_blocks=tuple(controller.states(config, plant)), steps=steps,
+    )
 
 
-def allocate_logs(rows: int, n: int, q: int) -> tuple:
-    """Preallocated log arrays in the kernel's order (see ``LOG_FIELDS``)."""
-    widths = {"x": n, "z": n}
-    return tuple(np.full((rows, widths.get(name, q)), np.nan) for name in LOG_FIELDS)
+def _fresh(value):
+    """A copy of every array in a (nested) named tuple: a run's own mutable controller states."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        return type(value)(*(_fresh(v) for v in value))
+    return value
+
+
+def allocate_work(compiled: CompiledScenario) -> Work:
+    """The state and buffers of one run (``Z`` set to the initial state)."""
+    plant, loop = compiled.plant, compiled.loop
+    q, n = plant.q, plant.n_states
+    size = compiled.Z0.size
+    return Work(
+        Z=compiled.Z0.copy(), Zs=compiled.Z0.copy(), dZ=np.zeros((4, size)), z=np.zeros(n), u=np.zeros(q),
+        us=np.zeros(q), ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q),
+        yd=np.zeros((q, max(plant.orders) + 1)), e_true=np.zeros(q),
+        final_states=np.zeros(size - n - q * loop.filter_den.size), x_buffer=np.zeros(n), f_buffer=np.zeros(q),
+        variables=np.zeros(1 + n + q), stack=np.zeros(MAX_STACK),
+        actuator_latch=np.full((loop.actuator.target.size, q), np.nan),
+        sensor_latch=np.full(loop.sensor.target.size, np.nan), same_reference=np.zeros(q, dtype=np.bool_),
+    )
+
+
+def allocate_logs(rows: int, n: int, q: int, n_signals: int) -> Logs:
+    """Preallocated log arrays (NaN until written)."""
+    return Logs(x=np.full((rows, n), np.nan), z=np.full((rows, n), np.nan), u=np.full((rows, q), np.nan),
+                ua=np.full((rows, q), np.nan), uf=np.full((rows, q), np.nan),
+                controller=np.full((rows, n_signals, q), np.nan))
 
 
 Keep = Literal["full", "decimated", "metrics"]
@@ -221,14 +202,32 @@ Keep = Literal["full", "decimated", "metrics"]
 
 def run_compiled(compiled: CompiledScenario, log_every: int = 1):
     """Run a compiled scenario; ``log_every = 0`` keeps metrics only (a :class:`RunSummary`)."""
-    plant = compiled.plant
+    plant, controller = compiled.plant, compiled.controller
     rows = compiled.steps // log_every + 1 if log_every else 0
-    logs = allocate_logs(rows, plant.n_states, plant.q)
+    logs = allocate_logs(rows, plant.n_states, plant.q, len(controller.signals))
     outputs, inputs = new_accumulators(plant.q)
-    n_valid = int(closed_loop(*compiled.args, logs, log_every, compiled.metric_settings, outputs, inputs))
+    scenario = compiled.scenario
+    metrics = MetricState(metric_settings(scenario.metrics.fault_time, scenario.metrics.band, scenario.sim.T),
+                          outputs, inputs)
+    loop = compiled.loop._replace(sim=compiled.loop.sim._replace(log_every=int(log_every)))
+    work = allocate_work(compiled)
+    status = np.zeros(STATUS_SIZE)
+    kernel = kernel_for(type(controller), is_builtin(controller))
+    n_valid = int(kernel(compiled.plant_data, _fresh(compiled.controller_data), loop, work, logs, metrics, status))
+    finals = _final_states(compiled, work.final_states)
     if log_every:
-        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs)
-    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs)
+        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals)
+    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, finals)
+
+
+def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, np.ndarray]:
+    """The controller's ``final_metrics`` states at the last good sample, by name."""
+    out, offset = {}, 0
+    for block in compiled.state_blocks:
+        if block.name in compiled.controller.final_metrics:
+            out[block.name] = values[offset: offset + block.size].copy()
+        offset += block.size
+    return out
 
 
 def simulate(scenario: "Scenario") -> SimulationResult:
@@ -255,8 +254,9 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
     Parameters
     ----------
     scenarios : sequence of Scenario
-        Validated scenarios. They may share a structure (plant, fuzzy layout, filter order,
-        fault kinds) and differ in values, or not: every entry runs the same compiled kernel.
+        Validated scenarios. They may share a structure (plant, controller, fuzzy layout, filter
+        order, fault kinds) and differ in values, or not: every entry runs the compiled kernel of
+        its controller kind.
     keep : {"full", "decimated", "metrics"}
         ``"full"``: a :class:`SimulationResult` with every sample; ``"decimated"``: every
         ``decimate``-th sample (metrics still use every sample); ``"metrics"``: a

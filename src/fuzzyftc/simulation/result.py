@@ -16,10 +16,11 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..plants import Plant
     from ..scenarios.model import Scenario
 
-#: Logged signals, in the kernel's order: true state, measured state, commanded input ``u``,
-#: applied (faulty) input ``u^f``, filtered control ``u_f``, sliding variable ``s = e^T P B``,
-#: ``eps_hat``, ``sigma`` and the norm of ``theta``, per sample.
-LOG_FIELDS = ("x", "z", "u", "ua", "uf", "s", "eps_hat", "sigma", "theta_norm")
+#: Signals the loop logs for every controller: true state, measured state, the controller's
+#: command ``u``, the applied (limited, then faulty) input ``u^f`` and the filtered command ``u_f``.
+#: The controller's own signals (DAFFTTC: ``s``, ``eps_hat``, ``sigma``, ``theta_norm``) are in
+#: :attr:`SimulationResult.signals` and read as attributes too (``result.eps_hat``).
+LOG_FIELDS = ("x", "z", "u", "ua", "uf")
 
 
 @dataclass
@@ -35,9 +36,11 @@ class SimulationResult:
     yd : (K, q) array
         Reference outputs ``y_d(t)``.
     u, ua, uf : (K, q) arrays
-        Commanded input (14), applied faulty input ``u^f`` (Table 1) and filtered control.
-    s, eps_hat, sigma, theta_norm : (K, q) arrays
-        Sliding variable and adaptive states (16)-(18).
+        The controller's command (DAFFTTC: eq. 14), the applied input ``u^f`` (the command
+        limited to ``[actuator] limit``, then faulty, Table 1) and the filtered command.
+    signals : dict of (K, q) arrays
+        The controller's own signals by name (DAFFTTC: sliding variable ``s`` and the adaptive
+        states ``eps_hat``, ``sigma``, ``theta_norm``, eqs. 16-18); also read as attributes.
     disturbance : (K, q) array
         The process disturbance ``d_i`` applied over each sample period.
     diverged_at : float or None
@@ -54,10 +57,7 @@ class SimulationResult:
     u: np.ndarray
     ua: np.ndarray
     uf: np.ndarray
-    s: np.ndarray
-    eps_hat: np.ndarray
-    sigma: np.ndarray
-    theta_norm: np.ndarray
+    signals: dict[str, np.ndarray]
     yd: np.ndarray
     disturbance: np.ndarray
     reference_signals: np.ndarray
@@ -65,22 +65,35 @@ class SimulationResult:
     log_every: int = 1
     samples: int = 0
     accumulators: tuple = field(default=(), repr=False)
+    final_states: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs) -> "SimulationResult":
+    def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs,
+                  final_states=None) -> "SimulationResult":
         dt = compiled.scenario.sim.dt
         rows = (n_valid - 1) // log_every + 1 if n_valid else 0
         t = (np.arange(rows) * log_every) * dt  # t_k = k dt, as the kernel computes it
-        data = {name: arr[:rows] if rows < arr.shape[0] else arr for name, arr in zip(LOG_FIELDS, logs)}
+        data = {name: getattr(logs, name)[:rows] for name in LOG_FIELDS}
+        signals = {name: logs.controller[:rows, j, :] for j, name in enumerate(compiled.controller.signals)}
         dist = compiled.disturbance
         kept = np.arange(rows) * log_every
         disturbance = dist[kept] if dist.shape[0] > 1 else np.repeat(dist, rows, axis=0)
         return cls(
-            scenario=compiled.scenario, plant=compiled.plant, t=t,
+            scenario=compiled.scenario, plant=compiled.plant, t=t, signals=signals,
             yd=reference_values(compiled.reference, t), disturbance=disturbance,
             reference_signals=compiled.reference, diverged_at=_diverged_at(compiled, n_valid),
-            log_every=log_every, samples=n_valid, accumulators=(outputs, inputs), **data,
+            log_every=log_every, samples=n_valid, accumulators=(outputs, inputs),
+            final_states=final_states or {}, **data,
         )
+
+    def __getattr__(self, name: str):
+        # the controller's signals read as attributes (result.eps_hat); only called for names
+        # that are not fields
+        signals = self.__dict__.get("signals")
+        if signals is not None and name in signals:
+            return signals[name]
+        raise AttributeError(f"{type(self).__name__!r} has no attribute {name!r}"
+                             + (f"; this controller's signals: {', '.join(signals)}" if signals else ""))
 
     @property
     def diverged(self) -> bool:
@@ -101,7 +114,8 @@ class SimulationResult:
         return reference_values(self.reference_signals, self.t, order)
 
     def to_pandas(self) -> "pd.DataFrame":
-        """One row per sample: ``t``, states, ``yd``, ``u``, ``ua``, ``uf``, ``e``, adaptive states, ``d``."""
+        """One row per sample: ``t``, states, ``yd``, ``u``, ``ua``, ``uf``, ``e``, the controller's
+        signals (``s1``, ``eps_hat1``, ... for DAFFTTC), ``d``; measured states if they differ."""
         import pandas as pd
 
         columns: dict[str, Any] = {"t": self.t}
@@ -109,8 +123,7 @@ class SimulationResult:
             columns[name] = self.x[:, j]
         q = self.plant.q
         blocks = [("yd", self.yd), ("u", self.u), ("ua", self.ua), ("uf", self.uf), ("e", self.error),
-                  ("s", self.s), ("eps_hat", self.eps_hat), ("sigma", self.sigma),
-                  ("theta_norm", self.theta_norm), ("d", self.disturbance)]
+                  *self.signals.items(), ("d", self.disturbance)]
         for prefix, arr in blocks:
             for i in range(q):
                 columns[f"{prefix}{i + 1}"] = arr[:, i]
@@ -121,7 +134,8 @@ class SimulationResult:
 
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""
-        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at)
+        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at,
+                            self.final_states)
 
     def plot(self, path=None, **kwargs):
         """The eight panels of the paper's Figs. 3-5 (see :func:`fuzzyftc.plotting.plot_result`)."""
@@ -143,10 +157,12 @@ class RunSummary:
     diverged_at: float | None
     samples: int
     accumulators: tuple = field(repr=False, default=())
+    final_states: dict = field(repr=False, default_factory=dict)
 
     @classmethod
-    def from_accumulators(cls, compiled, n_valid: int, outputs, inputs) -> "RunSummary":
-        return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid), n_valid, (outputs, inputs))
+    def from_accumulators(cls, compiled, n_valid: int, outputs, inputs, final_states=None) -> "RunSummary":
+        return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid), n_valid, (outputs, inputs),
+                   final_states or {})
 
     @property
     def diverged(self) -> bool:
@@ -154,7 +170,8 @@ class RunSummary:
 
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
-        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at)
+        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at,
+                            self.final_states)
 
 
 def metrics_frame(results) -> "pd.DataFrame":

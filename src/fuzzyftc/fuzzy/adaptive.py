@@ -1,0 +1,240 @@
+"""The adaptive fuzzy approximator ``w_i(x)^T theta_i`` (9), (11), (13) with the adaptation (16), as
+the two fuzzy controllers (``daffttc``, ``adaptive-fuzzy``) use it inside the compiled loop.
+
+Per subsystem ``i``, with ``s_i = e_i^T P_i B_i``::
+
+    theta_i' = a_i w_i(x) - b_i theta_i,     a_i = gamma s_i,    b_i = 0                  (16)
+
+and the robust options of the adaptive law (Ioannou and Sun, *Robust Adaptive Control*, 1996,
+ch. 8), all off by default:
+
+- leakage ``"sigma"`` (sigma-modification, Ioannou and Kokotovic 1983): ``b_i = leakage_gain``;
+- leakage ``"e"`` (e-modification, Narendra and Annaswamy, IEEE TAC 32(2), 1987):
+  ``b_i = gamma leakage_gain |s_i|``;
+- ``dead_zone``: ``a_i = b_i = 0`` while ``|s_i| < dead_zone`` (Peterson and Narendra, IEEE TAC
+  27(6), 1982): no adaptation on errors the noise alone can cause;
+- ``theta_radius``: after every step ``theta_i <- theta_i min(1, R / ||theta_i||)``, the
+  discrete-time projection onto the ball ``||theta_i|| <= R`` (Goodwin and Sin, *Adaptive
+  Filtering, Prediction and Control*, 1984, Sec. 3.6), so the bound holds at every sample.
+
+Why ``theta`` has no RK4 stage state. The rate of ``theta`` is linear in ``theta`` with scalar
+coefficients, so every RK4 stage state is ``theta^(m) = alpha_m theta_k + sum_(j<m) beta_mj w_j``
+with scalars computed from the stages' ``a``, ``b`` and nodes ``h_m``::
+
+    alpha_0 = 1,  alpha_m = 1 - h_m b_(m-1) alpha_(m-1)
+    beta_m,(m-1) = h_m a_(m-1),   beta_mj = -h_m b_(m-1) beta_(m-1),j   (j < m - 1)
+
+so a stage needs only ``w_m^T theta_k`` and the overlaps ``w_m^T w_j`` instead of forming,
+storing and reading a second copy of ``theta`` (625 x 2 numbers in the paper's configuration) at
+every stage, and the step is one weighted sum::
+
+    theta_(k+1) = (1 - sum_m c_m b_m alpha_m) theta_k + sum_j (c_j a_j - sum_(m>j) c_m b_m beta_mj) w_j
+
+with the RK4 weights ``c = dt/6 [1, 2, 2, 1]`` (or ``[dt, 0, 0, 0]``: forward Euler). Without
+leakage ``b = 0``: ``alpha = 1``, only ``beta_m,(m-1)`` is non-zero and a stage needs a single
+overlap ``w_m^T w_(m-1)``; this is the paper's law, and its path below keeps exactly the
+arithmetic the presets' stored metrics were computed with. With ``shared`` (every subsystem has
+the same fuzzy inputs and sets, as in the paper) the firing strengths and the overlaps are
+computed once and serve every subsystem.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .basis import clip_bounds, firing_strengths, normalized_memberships
+
+LEAKAGES = ("none", "sigma", "e")
+NO_LEAKAGE, SIGMA_MODIFICATION, E_MODIFICATION = range(3)
+#: fuzzy input source of the subsystem's own filtered control ``u_fi`` (A4)
+FILTERED_CONTROL = -1
+
+
+class FuzzyApproximator(NamedTuple):
+    """Basis, parameters and stage buffers of the adaptive fuzzy systems of all subsystems."""
+
+    sources: np.ndarray  # (q, d) int: state index of each fuzzy input, or FILTERED_CONTROL
+    n_inputs: np.ndarray  # (q,) int
+    n_sets: np.ndarray  # (q, d) int
+    centers: np.ndarray  # (q, d, m)
+    inverse_widths: np.ndarray  # (q, d, m): 1 / width
+    lower: np.ndarray  # (q, d): clip bounds of the inputs (fuzzy.basis.clip_bounds)
+    upper: np.ndarray  # (q, d)
+    shared: bool  # one basis serves every subsystem
+    gamma: np.ndarray  # (q,) adaptation gain of (16)
+    theta: np.ndarray  # (q, N) rule conclusions, eqs. (9), (16)
+    basis: np.ndarray  # (4, b, N): w at each stage (b = 1 if shared else q)
+    rate: np.ndarray  # (4, q): s at each stage, 0 inside the dead zone (a = gamma rate)
+    leak: np.ndarray  # (4, q): b at each stage
+    alpha: np.ndarray  # (4, q)
+    beta: np.ndarray  # (4, 4, q)
+    overlap: np.ndarray  # (4, 4, b): w_m^T w_j, j < m
+    inputs: np.ndarray  # (d,) work: the fuzzy inputs of one subsystem
+    memberships: np.ndarray  # (d, m) work
+    scratch: np.ndarray  # (N,) work of the firing strengths
+    step: np.ndarray  # (4,) work: the weights of the w_j in the step
+    leakage: int  # NO_LEAKAGE, SIGMA_MODIFICATION, E_MODIFICATION
+    leakage_gain: float
+    theta_radius: float  # inf: no projection
+    dead_zone: float
+
+
+def fuzzy_layout(fuzzy, plant):
+    """``(sources, n_inputs, n_sets, centers, widths)`` of every subsystem from the resolved
+    ``[fuzzy]`` section, padded to common shapes, and the rule count ``N``."""
+    sources = [plant.state_names.index(name) for name in fuzzy.states]
+    centers = list(fuzzy.centers)
+    widths = list(fuzzy.widths)
+    if fuzzy.inputs == "state+filtered":  # A4: the subsystem's own filtered control u_fi
+        sources.append(FILTERED_CONTROL)
+        centers.append(fuzzy.filtered_centers)
+        widths.append(fuzzy.filtered_widths)
+    q, d = plant.q, len(sources)
+    m_max = max(len(c) for c in centers)
+    src = np.tile(np.asarray(sources, np.int64), (q, 1))
+    n_inputs = np.full(q, d, np.int64)
+    n_sets = np.tile(np.asarray([len(c) for c in centers], np.int64), (q, 1))
+    c_arr = np.zeros((q, d, m_max))
+    s_arr = np.ones((q, d, m_max))
+    for j, (c, s) in enumerate(zip(centers, widths)):
+        c_arr[:, j, : len(c)] = c
+        s_arr[:, j, : len(s)] = s
+    # one [fuzzy] layout for every subsystem: the same rule count, theta a (q, N) matrix
+    return (src, n_inputs, n_sets, c_arr, s_arr), int(np.prod(n_sets[0]))
+
+
+def pack_approximator(fuzzy, plant, gamma: float, theta0: float, leakage: str = "none",
+                      leakage_gain: float = 0.0, theta_radius: float | None = None,
+                      dead_zone: float = 0.0) -> FuzzyApproximator:
+    """A fresh approximator (``theta = theta0``) for the resolved ``[fuzzy]`` section."""
+    (sources, n_inputs, n_sets, centers, widths), n_rules = fuzzy_layout(fuzzy, plant)
+    q, d = sources.shape
+    # one basis serves every subsystem when all have the same inputs and sets (no u_fi input)
+    shared = fuzzy.inputs == "state"
+    b = 1 if shared else q
+    lower, upper = np.zeros(n_sets.shape), np.zeros(n_sets.shape)
+    clip_bounds(centers, widths, n_sets, lower, upper)
+    return FuzzyApproximator(
+        sources=sources, n_inputs=n_inputs, n_sets=n_sets, centers=centers, inverse_widths=1.0 / widths,
+        lower=lower, upper=upper, shared=bool(shared), gamma=np.full(q, float(gamma)),
+        theta=np.full((q, n_rules), float(theta0)), basis=np.zeros((4, b, n_rules)), rate=np.zeros((4, q)),
+        leak=np.zeros((4, q)), alpha=np.ones((4, q)), beta=np.zeros((4, 4, q)), overlap=np.zeros((4, 4, b)),
+        inputs=np.zeros(d), memberships=np.zeros((d, centers.shape[2])), scratch=np.zeros(n_rules), step=np.zeros(4),
+        leakage=LEAKAGES.index(leakage), leakage_gain=float(leakage_gain),
+        theta_radius=math.inf if theta_radius is None else float(theta_radius), dead_zone=float(dead_zone),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def approximator_output(ap, i, stage, h, z, uf, s):
+    """``w_i^T theta_i`` at RK4 stage ``stage`` (node ``h``): eq. (9) at the stage state of
+    ``theta``; records what the rate (16) of ``theta`` needs at this stage."""
+    b = 0 if ap.shared else i
+    w = ap.basis[stage, b]
+    own_basis = i == 0 or not ap.shared
+    if own_basis:
+        d = ap.n_inputs[i]
+        for j in range(d):  # fuzzy inputs: measured states, or the filtered control u_fi (A4)
+            src = ap.sources[i, j]
+            ap.inputs[j] = z[src] if src >= 0 else uf[i]
+        normalized_memberships(ap.inputs, d, ap.centers, ap.inverse_widths, ap.n_sets, ap.lower, ap.upper, i,
+                               ap.memberships)
+        firing_strengths(ap.memberships, d, ap.n_sets, i, ap.scratch, w)  # w_i(x), eq. (10)
+    theta = ap.theta[i]
+    n_rules = theta.shape[0]
+    inside = abs(s) < ap.dead_zone
+    fuzzy_output = 0.0
+    if ap.leakage == NO_LEAKAGE:
+        if stage > 0 and own_basis:
+            # w^T theta and w^T w_(stage-1) in one pass over w
+            w_previous = ap.basis[stage - 1, b]
+            overlap = 0.0
+            for r in range(n_rules):
+                fuzzy_output += w[r] * theta[r]  # w_i^T theta_i, eq. (9), at the sample's theta
+                overlap += w[r] * w_previous[r]
+            ap.overlap[stage, stage - 1, b] = overlap
+        else:
+            for r in range(n_rules):
+                fuzzy_output += w[r] * theta[r]
+        if stage > 0:  # ... plus the RK4 stage increment of theta, h gamma s_(stage-1) w_(stage-1)
+            fuzzy_output += h * ap.gamma[i] * ap.rate[stage - 1, i] * ap.overlap[stage, stage - 1, b]
+    else:
+        if own_basis:  # w^T w_j for every earlier stage j, shared by the subsystems
+            for j in range(stage):
+                w_j = ap.basis[j, b]
+                overlap = 0.0
+                for r in range(n_rules):
+                    overlap += w[r] * w_j[r]
+                ap.overlap[stage, j, b] = overlap
+        for r in range(n_rules):
+            fuzzy_output += w[r] * theta[r]
+        if stage == 0:
+            ap.alpha[0, i] = 1.0
+        else:
+            hb = h * ap.leak[stage - 1, i]
+            ap.alpha[stage, i] = 1.0 - hb * ap.alpha[stage - 1, i]
+            for j in range(stage - 1):
+                ap.beta[stage, j, i] = -hb * ap.beta[stage - 1, j, i]
+            ap.beta[stage, stage - 1, i] = h * ap.gamma[i] * ap.rate[stage - 1, i]
+        fuzzy_output *= ap.alpha[stage, i]
+        for j in range(stage):
+            fuzzy_output += ap.beta[stage, j, i] * ap.overlap[stage, j, b]
+        if inside:
+            ap.leak[stage, i] = 0.0
+        elif ap.leakage == SIGMA_MODIFICATION:
+            ap.leak[stage, i] = ap.leakage_gain
+        else:
+            ap.leak[stage, i] = ap.gamma[i] * ap.leakage_gain * abs(s)
+    ap.rate[stage, i] = 0.0 if inside else s
+    return fuzzy_output
+
+
+@numba.njit(cache=True, inline="always")
+def approximator_advance(ap, weights):
+    """``theta`` one step on: eq. (16) by RK4 or forward Euler (``weights``), then the projection."""
+    q = ap.theta.shape[0]
+    n_rules = ap.theta.shape[1]
+    for i in range(q):
+        b = 0 if ap.shared else i
+        g = ap.gamma[i]
+        theta = ap.theta[i]
+        w0, w1, w2, w3 = ap.basis[0, b], ap.basis[1, b], ap.basis[2, b], ap.basis[3, b]
+        if ap.leakage == NO_LEAKAGE:
+            a0, a1 = g * weights[0] * ap.rate[0, i], g * weights[1] * ap.rate[1, i]
+            a2, a3 = g * weights[2] * ap.rate[2, i], g * weights[3] * ap.rate[3, i]
+            for r in range(n_rules):
+                theta[r] += a0 * w0[r] + a1 * w1[r] + a2 * w2[r] + a3 * w3[r]
+        else:
+            scale = 1.0
+            c = ap.step
+            for m in range(4):
+                c[m] = 0.0
+            for m in range(4):
+                if weights[m] == 0.0:
+                    continue  # stages that were not evaluated (Euler) hold stale buffers
+                cb = weights[m] * ap.leak[m, i]
+                scale -= cb * ap.alpha[m, i]
+                c[m] += weights[m] * g * ap.rate[m, i]
+                for j in range(m):
+                    c[j] -= cb * ap.beta[m, j, i]
+            for r in range(n_rules):
+                theta[r] = scale * theta[r] + c[0] * w0[r] + c[1] * w1[r] + c[2] * w2[r] + c[3] * w3[r]
+        if ap.theta_radius < math.inf:
+            norm = theta_norm(ap, i)
+            if norm > ap.theta_radius:
+                shrink = ap.theta_radius / norm
+                for r in range(n_rules):
+                    theta[r] *= shrink
+
+
+@numba.njit(cache=True, inline="always")
+def theta_norm(ap, i):
+    """``||theta_i||``."""
+    total = 0.0
+    for r in range(ap.theta.shape[1]):
+        total += ap.theta[i, r] * ap.theta[i, r]
+    return math.sqrt(total)
