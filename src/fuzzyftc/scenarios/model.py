@@ -29,19 +29,22 @@ from ..simulation.structures import MODES
 class PlantConfig(Section):
     """``[plant]``: which plant, its parameters and initial state."""
 
-    name: str = "two-pendulums"
-    params: dict[str, Any] = Field(default_factory=dict)
-    x0: list[NumberOrExpression] | None = None
+    name: str = Field("two-pendulums", description="a registered plant (fuzzyftc.plant_names())")
+    params: dict[str, Any] = Field(default_factory=dict, description="the plant's parameters where they differ "
+                                                                     "from its defaults")
+    x0: list[NumberOrExpression] | None = Field(None, description="initial state, numbers or constant expressions "
+                                                                  "(\"pi/6\"); none: the plant's default")
 
 
 class ReferenceConfig(Section):
     """``[reference]``: one signal per output; a number applies to every output (eq. 39)."""
 
-    kind: Literal[REFERENCE_KINDS] | list[Literal[REFERENCE_KINDS]] = "sine"
-    amplitude: RealOrList = 1.0
-    frequency: RealOrList = 1.0
-    phase: RealOrList = 0.0
-    offset: RealOrList = 0.0
+    kind: Literal[REFERENCE_KINDS] | list[Literal[REFERENCE_KINDS]] = Field(
+        "sine", description="offset + amplitude sin(frequency t + phase), or a constant offset")
+    amplitude: RealOrList = Field(1.0, description="amplitude (one, or one per output)")
+    frequency: RealOrList = Field(1.0, description="angular frequency [rad/s]")
+    phase: RealOrList = Field(0.0, description="phase [rad]")
+    offset: RealOrList = Field(0.0, description="offset")
 
 
 class FuzzyConfig(Section):
@@ -52,19 +55,23 @@ class FuzzyConfig(Section):
     the subsystem's filtered control with ``filtered_centers`` / ``filtered_widths``.
     """
 
-    inputs: Literal["state", "state+filtered"] = "state"
-    states: list[str] | None = None
-    centers: list[Any] = Field(default_factory=lambda: [-3.5, -1.5, 0.0, 1.5, 3.5])
-    widths: Any = 1.6
-    filtered_centers: list[Real] = Field(default_factory=lambda: [-6.0, -3.0, 0.0, 3.0, 6.0])
-    filtered_widths: Any = 2.5
+    inputs: Literal["state", "state+filtered"] = Field("state", description="fuzzy inputs: the states, or the "
+                                                                            "states and the filtered control (A4)")
+    states: list[str] | None = Field(None, description="the states that are fuzzy inputs; none: all")
+    centers: list[Any] = Field(default_factory=lambda: [-3.5, -1.5, 0.0, 1.5, 3.5],
+                               description="centres of the Gaussian sets, one list for every input or one per input")
+    widths: Any = Field(1.6, description="standard deviations of the sets: one number, one per set, or one list "
+                                         "per input")
+    filtered_centers: list[Real] = Field(default_factory=lambda: [-6.0, -3.0, 0.0, 3.0, 6.0],
+                                         description="centres of the filtered control's sets (state+filtered)")
+    filtered_widths: Any = Field(2.5, description="widths of the filtered control's sets")
 
 
 class FilterConfig(Section):
     """``[filter]``: Butterworth low-pass ``H_L(s)`` (Fig. 1, Table 2, eq. 40; A5)."""
 
-    order: int = 2
-    cutoff: Positive = 1.0
+    order: int = Field(2, description="Butterworth order, 1 to 5 (Table 2)")
+    cutoff: Positive = Field(1.0, description="cutoff omega_c [rad/s]")
 
     @model_validator(mode="after")
     def _order(self):
@@ -94,38 +101,42 @@ class ActuatorConfig(Section):
     saturates the controller's command to ``[-limit, limit]`` before the faults act; every
     controller sees the same limit. None: no limit."""
 
-    limit: PositiveOrList | None = None
+    limit: PositiveOrList | None = Field(None, description="saturation of the command, |u_i| <= limit (one "
+                                                           "number or one per input); none: no limit")
 
 
 class DisturbanceConfig(Section):
     """``[disturbance]``: process disturbance ``d_i(t)`` in the highest-derivative channel (A6)."""
 
-    kind: Literal["gaussian", "none"] = "gaussian"
-    mean: RealOrList = 0.0
-    variance: RealOrList = 1.2
-    clip: Positive | None = None
+    kind: Literal["gaussian", "none"] = Field("gaussian", description="Gaussian, drawn per sample period and "
+                                                                       "held, or none")
+    mean: RealOrList = Field(0.0, description="mean (one, or one per subsystem)")
+    variance: RealOrList = Field(1.2, description="variance (one, or one per subsystem), >= 0")
+    clip: Positive | None = Field(None, description="clip the draws to mean +- clip (bounded, Assumption 1)")
 
 
 class MeasurementNoiseConfig(Section):
     """``[measurement_noise]``: Gaussian noise on every measured state (the other reading of A6)."""
 
-    mean: RealOrList = 0.0
-    variance: RealOrList = 0.0
-    clip: Positive | None = None
+    mean: RealOrList = Field(0.0, description="mean (one, or one per state)")
+    variance: RealOrList = Field(0.0, description="variance (one, or one per state), >= 0")
+    clip: Positive | None = Field(None, description="clip the draws to mean +- clip")
 
 
 class ActuatorFaultConfig(Section):
     """One ``[[faults]]`` table: an actuator fault of Table 1 (see :mod:`fuzzyftc.faults.actuator`)."""
 
-    kind: Literal[actuator_faults.KINDS] = "generic"
-    target: str
-    start: NonNegative
-    end: Positive | None = None
-    value: Real | None = None
-    rate: Real | None = None
-    origin: Literal["absolute", "onset"] = "absolute"
-    rho: NumberOrExpression | None = None
-    ubar: NumberOrExpression | None = None
+    kind: Literal[actuator_faults.KINDS] = Field("generic", description="a named fault of Table 1, or generic "
+                                                                         "rho u + ubar")
+    target: str = Field(description="the actuator (u1, ...) or all")
+    start: NonNegative = Field(description="onset [s]: active from the first sample t_k >= start")
+    end: Positive | None = Field(None, description="end [s]; none: permanent")
+    value: Real | None = Field(None, description="bias: the additive value")
+    rate: Real | None = Field(None, description="drift: its rate")
+    origin: Literal["absolute", "onset"] = Field("absolute", description="drift: rate t, or rate (t - start) (A8)")
+    rho: NumberOrExpression | None = Field(None, description="effectiveness: a number or an expression of t, "
+                                                             "the states and inputs")
+    ubar: NumberOrExpression | None = Field(None, description="additive term: a number or an expression")
 
     _FIELDS = {
         "generic": ({"rho", "ubar"}, set()),
@@ -161,11 +172,11 @@ class ActuatorFaultConfig(Section):
 class SensorFaultConfig(Section):
     """One ``[[sensor_faults]]`` table (see :mod:`fuzzyftc.faults.sensor`; A10)."""
 
-    kind: Literal[sensor_faults.KINDS]
-    target: str
-    start: NonNegative
-    end: Positive | None = None
-    value: Real = 0.0
+    kind: Literal[sensor_faults.KINDS] = Field(description="bias, drift, gain, noise or stuck")
+    target: str = Field(description="the state (x11, ...) or all")
+    start: NonNegative = Field(description="onset [s]")
+    end: Positive | None = Field(None, description="end [s]; none: permanent")
+    value: Real = Field(0.0, description="bias, drift rate, gain or noise standard deviation")
 
     @model_validator(mode="after")
     def _window(self):
@@ -179,11 +190,12 @@ class SensorFaultConfig(Section):
 class SimConfig(Section):
     """``[sim]``: horizon, step and discretisation of the loop (A11, A12)."""
 
-    T: Positive = 20.0
-    dt: Positive = 0.01
-    mode: Literal[MODES] = "continuous"
-    substeps: int = 1
-    divergence_bound: Positive = 1e3
+    T: Positive = Field(20.0, description="horizon [s] (A11)")
+    dt: Positive = Field(0.01, description="step and sample period [s]")
+    mode: Literal[MODES] = Field("continuous", description="continuous: RK4 with the law at every stage; sampled: "
+                                                           "the law once per dt, held (A12)")
+    substeps: int = Field(1, description="RK4 substeps of the plant per dt in sampled mode")
+    divergence_bound: Positive = Field(1e3, description="a state beyond this ends the run as diverged")
 
     @model_validator(mode="after")
     def _grid(self):
@@ -202,16 +214,17 @@ class SimConfig(Section):
 class MetricsConfig(Section):
     """``[metrics]``: the recovery band and the fault time that splits the windows (SPEC 4)."""
 
-    band: Positive = 0.05
-    fault_time: NonNegative | None = None
+    band: Positive = Field(0.05, description="recovery band on |e| [rad]")
+    fault_time: NonNegative | None = Field(None, description="the time that splits the windows; none: the "
+                                                             "earliest fault onset")
 
 
 class Scenario(Section):
     """A whole scenario: plant, reference, controller, faults, simulation and metrics settings."""
 
-    name: str = "custom"
-    description: str = ""
-    seed: int = 0
+    name: str = Field("custom", description="the scenario's name")
+    description: str = Field("", description="one line about it")
+    seed: int = Field(0, description="seed of every random draw (disturbance, noise), >= 0")
     plant: PlantConfig = Field(default_factory=PlantConfig)
     reference: ReferenceConfig = Field(default_factory=ReferenceConfig)
     fuzzy: FuzzyConfig = Field(default_factory=FuzzyConfig)
