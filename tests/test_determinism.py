@@ -168,3 +168,26 @@ def test_division_by_zero_in_fault_is_reported_as_divergence():
     r = fuzzyftc.simulate(sc)
     check_truncated(r)
     assert r.diverged_at <= 0.5 + 1e-12
+
+
+def test_a_run_can_be_watched_and_cancelled_from_another_thread():
+    import threading
+    import time
+
+    scenario = fuzzyftc.load_scenario("paper-case3", {"sim.T": 400.0})
+    control = fuzzyftc.RunControl()
+    fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"sim.T": 0.1}))  # compiled before timing
+    results = []
+    thread = threading.Thread(target=lambda: results.append(fuzzyftc.simulate(scenario, control=control)))
+    thread.start()
+    while control.progress == 0.0 and thread.is_alive():
+        time.sleep(0.005)
+    control.cancel()
+    thread.join(timeout=30)
+    assert not thread.is_alive()
+    r = results[0]
+    assert r.outcome == "cancelled" and not r.diverged and r.diverged_at is None
+    assert 0 < r.samples < 40001 and r.t.size == r.samples
+    assert np.all(np.isfinite(r.x))
+    done = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"sim.T": 1.0}))
+    assert done.outcome == "completed"

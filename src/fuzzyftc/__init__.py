@@ -11,12 +11,12 @@ presets::
 
 from .plants import Plant, get_plant, plant_dynamics, plant_names, register_plant
 from .scenarios import Scenario, ScenarioError, dump_scenario, load_scenario, preset_names
-from .simulation import RunSummary, SimulationResult, metrics_frame, simulate, simulate_batch
+from .simulation import RunControl, RunSummary, SimulationResult, metrics_frame, simulate, simulate_batch
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Plant", "Scenario", "ScenarioError", "SimulationResult", "dump_scenario", "get_plant",
     "load_scenario", "metrics_frame", "plant_dynamics", "plant_names", "preset_names", "register_plant",
-    "RunSummary", "simulate", "simulate_batch",
+    "RunControl", "RunSummary", "simulate", "simulate_batch",
 ]

@@ -30,7 +30,8 @@ from ..plants import Plant, PlantData, get_plant
 from ..references import pack_references
 from .kernel import kernel_for
 from .result import RunSummary, SimulationResult
-from .structures import MODES, STATUS_SIZE, Logs, LoopInputs, SimSettings, Work
+from .structures import (CANCEL, CANCELLED, COMPLETED, DIVERGED, MODES, OUTCOME, PROGRESS, STATUS_SIZE, Logs,
+                         LoopInputs, SimSettings, Work)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenarios.model import Scenario
@@ -165,6 +166,41 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     )
 
 
+OUTCOMES = {COMPLETED: "completed", DIVERGED: "diverged", CANCELLED: "cancelled"}
+
+
+class RunControl:
+    """Watch and stop one run from another thread while the compiled loop runs.
+
+    The loop writes its progress into a small shared array every few dozen samples and stops at
+    the next look after :meth:`cancel`; a cancelled run returns the samples it computed, with
+    ``result.outcome == "cancelled"``.
+
+    Examples
+    --------
+    >>> control = RunControl()
+    >>> threading.Thread(target=lambda: simulate(scenario, control=control)).start()  # doctest: +SKIP
+    >>> control.progress, control.cancel()  # doctest: +SKIP
+    """
+
+    def __init__(self):
+        self.status = np.zeros(STATUS_SIZE)
+        self.steps: int | None = None
+
+    def cancel(self) -> None:
+        """Ask the loop to stop at its next look (within ``STATUS_EVERY`` samples)."""
+        self.status[CANCEL] = 1.0
+
+    @property
+    def cancelled(self) -> bool:
+        return bool(self.status[CANCEL])
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the samples computed, in ``[0, 1]``."""
+        return 0.0 if not self.steps else min(1.0, float(self.status[PROGRESS]) / (self.steps + 1))
+
+
 def _fresh(value):
     """A copy of every array in a (nested) named tuple: a run's own mutable controller states."""
     if isinstance(value, np.ndarray):
@@ -200,7 +236,7 @@ def allocate_logs(rows: int, n: int, q: int, n_signals: int) -> Logs:
 Keep = Literal["full", "decimated", "metrics"]
 
 
-def run_compiled(compiled: CompiledScenario, log_every: int = 1):
+def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunControl | None = None):
     """Run a compiled scenario; ``log_every = 0`` keeps metrics only (a :class:`RunSummary`)."""
     plant, controller = compiled.plant, compiled.controller
     rows = compiled.steps // log_every + 1 if log_every else 0
@@ -211,13 +247,16 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1):
                           outputs, inputs)
     loop = compiled.loop._replace(sim=compiled.loop.sim._replace(log_every=int(log_every)))
     work = allocate_work(compiled)
-    status = np.zeros(STATUS_SIZE)
+    control = control or RunControl()
+    control.steps = compiled.steps
+    status = control.status
     kernel = kernel_for(type(controller), is_builtin(controller))
     n_valid = int(kernel(compiled.plant_data, _fresh(compiled.controller_data), loop, work, logs, metrics, status))
     finals = _final_states(compiled, work.final_states)
+    outcome = OUTCOMES[int(status[OUTCOME])]
     if log_every:
-        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals)
-    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, finals)
+        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome)
+    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, finals, outcome)
 
 
 def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, np.ndarray]:
@@ -230,13 +269,15 @@ def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, n
     return out
 
 
-def simulate(scenario: "Scenario") -> SimulationResult:
+def simulate(scenario: "Scenario", control: RunControl | None = None) -> SimulationResult:
     """Run one closed-loop simulation of ``scenario``.
 
     Parameters
     ----------
     scenario : Scenario
         From :func:`fuzzyftc.load_scenario` (validated and resolved).
+    control : RunControl, optional
+        To watch the run's progress or cancel it from another thread.
 
     Returns
     -------
@@ -244,7 +285,7 @@ def simulate(scenario: "Scenario") -> SimulationResult:
         Logs at every sample ``t_k = k dt``. If the run diverged it holds the samples up to the
         last finite one, and ``diverged_at`` says when (``result.metrics()`` marks it too).
     """
-    return run_compiled(compile_scenario(scenario), 1)
+    return run_compiled(compile_scenario(scenario), 1, control)
 
 
 def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimate: int = 10,

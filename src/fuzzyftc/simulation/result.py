@@ -45,6 +45,8 @@ class SimulationResult:
         The process disturbance ``d_i`` applied over each sample period.
     diverged_at : float or None
         Time of divergence (a non-finite value or a state beyond ``sim.divergence_bound``).
+    outcome : str
+        ``"completed"``, ``"diverged"`` or ``"cancelled"`` (:class:`~fuzzyftc.simulation.engine.RunControl`).
     log_every : int
         1 for every sample; ``d`` for a trajectory decimated by ``d`` (metrics use every sample).
     """
@@ -66,10 +68,11 @@ class SimulationResult:
     samples: int = 0
     accumulators: tuple = field(default=(), repr=False)
     final_states: dict = field(default_factory=dict, repr=False)
+    outcome: str = "completed"
 
     @classmethod
     def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs,
-                  final_states=None) -> "SimulationResult":
+                  final_states=None, outcome: str = "completed") -> "SimulationResult":
         dt = compiled.scenario.sim.dt
         rows = (n_valid - 1) // log_every + 1 if n_valid else 0
         t = (np.arange(rows) * log_every) * dt  # t_k = k dt, as the kernel computes it
@@ -81,9 +84,9 @@ class SimulationResult:
         return cls(
             scenario=compiled.scenario, plant=compiled.plant, t=t, signals=signals,
             yd=reference_values(compiled.reference, t), disturbance=disturbance,
-            reference_signals=compiled.reference, diverged_at=_diverged_at(compiled, n_valid),
+            reference_signals=compiled.reference, diverged_at=_diverged_at(compiled, n_valid, outcome),
             log_every=log_every, samples=n_valid, accumulators=(outputs, inputs),
-            final_states=final_states or {}, **data,
+            final_states=final_states or {}, outcome=outcome, **data,
         )
 
     def __getattr__(self, name: str):
@@ -144,8 +147,8 @@ class SimulationResult:
         return plot_result(self, path=path, **kwargs)
 
 
-def _diverged_at(compiled, n_valid: int) -> float | None:
-    return None if n_valid == compiled.steps + 1 else float(n_valid * compiled.scenario.sim.dt)
+def _diverged_at(compiled, n_valid: int, outcome: str) -> float | None:
+    return float(n_valid * compiled.scenario.sim.dt) if outcome == "diverged" else None
 
 
 @dataclass
@@ -158,11 +161,13 @@ class RunSummary:
     samples: int
     accumulators: tuple = field(repr=False, default=())
     final_states: dict = field(repr=False, default_factory=dict)
+    outcome: str = "completed"
 
     @classmethod
-    def from_accumulators(cls, compiled, n_valid: int, outputs, inputs, final_states=None) -> "RunSummary":
-        return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid), n_valid, (outputs, inputs),
-                   final_states or {})
+    def from_accumulators(cls, compiled, n_valid: int, outputs, inputs, final_states=None,
+                          outcome: str = "completed") -> "RunSummary":
+        return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid, outcome), n_valid,
+                   (outputs, inputs), final_states or {}, outcome)
 
     @property
     def diverged(self) -> bool:
