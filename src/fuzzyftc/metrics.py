@@ -54,6 +54,7 @@ class MetricState(NamedTuple):
     settings: np.ndarray  # (3,): FAULT_TIME (nan: none), BAND, LAST_QUARTER_START
     outputs: np.ndarray  # (q, OUTPUT_FIELDS)
     inputs: np.ndarray  # (q, INPUT_FIELDS)
+    final_states: np.ndarray  # the controller's states at the last good sample
 
 
 def new_accumulators(q: int) -> tuple[np.ndarray, np.ndarray]:

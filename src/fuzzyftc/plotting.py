@@ -54,6 +54,9 @@ def plot_result(result, path=None, title=None, dpi=110):
             ("u", plant.input_names[i], result.u[:, i], result.ua[:, i], None),
         ])
     t_fault = result.scenario.metrics.fault_time
+    if t_fault is not None and t_fault > result.scenario.sim.T:
+        t_fault = None  # a fault after the horizon is not on the time axis
+    limits = result.scenario.actuator_limits(q)
     for r in range(4):
         for i in range(q):
             ax = axes[r, i]
@@ -62,6 +65,10 @@ def plot_result(result, path=None, title=None, dpi=110):
             if kind == "u":
                 ax.plot(t, actual, color="tab:blue", lw=0.8, label=f"$u_{i + 1}$ commanded")
                 ax.plot(t, desired, color="tab:orange", lw=0.8, alpha=0.8, label=f"$u^f_{i + 1}$ applied")
+                if np.isfinite(limits[i]):
+                    for sign in (1, -1):
+                        ax.axhline(sign * limits[i], color="tab:red", ls="--", lw=0.7,
+                                   label="actuator limit" if sign > 0 else None)
                 ax.set_ylabel(f"{name} [{_unit(plant, name, 'input')}]")
             elif kind == "e":
                 ax.plot(t, actual, color="tab:purple", lw=0.9)
@@ -90,8 +97,9 @@ def plot_result(result, path=None, title=None, dpi=110):
         for ax in axes.flat:
             ax.axvline(result.diverged_at, color="red", lw=1.2)
     sc = result.scenario
-    fig.suptitle(title or f"{sc.name}: {sc.description}" + (f"  (DIVERGED at t = {result.diverged_at:g} s)"
-                                                            if result.diverged else ""), fontsize=10)
+    status = (f"  (DIVERGED at t = {result.diverged_at:g} s)" if result.diverged
+              else "  (CANCELLED)" if result.outcome == "cancelled" else "")
+    fig.suptitle(title or f"{sc.name} [{sc.controller.kind}]: {sc.description}{status}", fontsize=10)
     # fixed margins: tight_layout would draw the whole figure once more just to measure it
     fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.06, hspace=0.32, wspace=0.22)
     if path is not None:

@@ -40,12 +40,15 @@ computed once and serve every subsystem.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
+from ..plants import get_plant
 from .basis import clip_bounds, firing_strengths, normalized_memberships
 
 LEAKAGES = ("none", "sigma", "e")
@@ -107,19 +110,36 @@ def fuzzy_layout(fuzzy, plant):
     return (src, n_inputs, n_sets, c_arr, s_arr), int(np.prod(n_sets[0]))
 
 
+@functools.lru_cache(maxsize=256)
+def _basis_arrays(fuzzy_json: str, plant_name: str):
+    """The basis of a ``[fuzzy]`` section, which the loop only reads: memoised, as a batch packs
+    the same section for every run (the arrays are shared by the runs, never written)."""
+    fuzzy = FuzzyConfigView(json.loads(fuzzy_json))
+    (sources, n_inputs, n_sets, centers, widths), n_rules = fuzzy_layout(fuzzy, get_plant(plant_name))
+    lower, upper = np.zeros(n_sets.shape), np.zeros(n_sets.shape)
+    clip_bounds(centers, widths, n_sets, lower, upper)
+    return sources, n_inputs, n_sets, centers, 1.0 / widths, lower, upper, n_rules
+
+
+class FuzzyConfigView:
+    """Attribute access to a resolved ``[fuzzy]`` section's dump."""
+
+    def __init__(self, values: dict):
+        self.__dict__.update(values)
+
+
 def pack_approximator(fuzzy, plant, gamma: float, theta0: float, leakage: str = "none",
                       leakage_gain: float = 0.0, theta_radius: float | None = None,
                       dead_zone: float = 0.0) -> FuzzyApproximator:
     """A fresh approximator (``theta = theta0``) for the resolved ``[fuzzy]`` section."""
-    (sources, n_inputs, n_sets, centers, widths), n_rules = fuzzy_layout(fuzzy, plant)
+    sources, n_inputs, n_sets, centers, inverse_widths, lower, upper, n_rules = _basis_arrays(
+        fuzzy.model_dump_json(), plant.name)
     q, d = sources.shape
     # one basis serves every subsystem when all have the same inputs and sets (no u_fi input)
     shared = fuzzy.inputs == "state"
     b = 1 if shared else q
-    lower, upper = np.zeros(n_sets.shape), np.zeros(n_sets.shape)
-    clip_bounds(centers, widths, n_sets, lower, upper)
     return FuzzyApproximator(
-        sources=sources, n_inputs=n_inputs, n_sets=n_sets, centers=centers, inverse_widths=1.0 / widths,
+        sources=sources, n_inputs=n_inputs, n_sets=n_sets, centers=centers, inverse_widths=inverse_widths,
         lower=lower, upper=upper, shared=bool(shared), gamma=np.full(q, float(gamma)),
         theta=np.full((q, n_rules), float(theta0)), basis=np.zeros((4, b, n_rules)), rate=np.zeros((4, q)),
         leak=np.zeros((4, q)), alpha=np.ones((4, q)), beta=np.zeros((4, 4, q)), overlap=np.zeros((4, 4, b)),

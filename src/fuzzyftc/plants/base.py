@@ -22,6 +22,7 @@ plant: the kernel calls the plant through a function pointer and is not recompil
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, Callable, NamedTuple
 
@@ -48,6 +49,15 @@ class PlantData(NamedTuple):
     params: np.ndarray  # (p,) packed parameters (Plant.pack_params)
     orders: np.ndarray  # (q,) int: n_i
     offsets: np.ndarray  # (q,) int: index of x_i1 in the state
+
+
+class PlantArrays(NamedTuple):
+    """:class:`PlantData` without its function, as the loop is called with it: Numba types a
+    compiled function inside a tuple by its slow path, which cost more than a short run."""
+
+    params: np.ndarray
+    orders: np.ndarray
+    offsets: np.ndarray
 
 
 class PlantDynamics:
@@ -176,7 +186,7 @@ class Plant:
     def n_states(self) -> int:
         return int(sum(self.orders))
 
-    @property
+    @functools.cached_property
     def offsets(self) -> tuple[int, ...]:
         """Index of ``x_i1`` (the output ``y_i``) in the state vector, per subsystem."""
         return tuple(int(v) for v in np.concatenate([[0], np.cumsum(self.orders)[:-1]]))
@@ -185,10 +195,11 @@ class Plant:
     def output_names(self) -> tuple[str, ...]:
         return tuple(f"y{i + 1}" for i in range(self.q))
 
-    def pack(self, params: dict[str, float | str]) -> PlantData:
-        """The plant with ``params`` for the compiled loop."""
-        return PlantData(self.compiled_dynamics, self.pack_params(params), np.asarray(self.orders, np.int64),
-                         np.asarray(self.offsets, np.int64))
+    def pack(self, params: dict[str, float | str]) -> PlantArrays:
+        """The plant's arrays with ``params`` for the compiled loop (its function is
+        :attr:`compiled_dynamics`)."""
+        return PlantArrays(self.pack_params(params), np.asarray(self.orders, np.int64),
+                           np.asarray(self.offsets, np.int64))
 
     def pack_params(self, params: dict[str, float | str]) -> np.ndarray:
         """Parameters in the order of ``defaults``, string choices replaced by their index.

@@ -22,16 +22,16 @@ from ..controllers import Controller, get_controller
 from ..controllers.base import is_builtin
 from ..faults.actuator import ALL_TARGETS, ActuatorFault, pack_actuator_faults
 from ..faults.disturbance import gaussian_samples
-from ..faults.expressions import MAX_STACK, ProgramTable, compile_expression
+from ..faults.expressions import ProgramTable, compile_expression
 from ..faults.sensor import SensorFault, pack_sensor_faults
 from ..filters.butterworth import ButterworthFilter
 from ..metrics import MetricState, metric_settings, new_accumulators
-from ..plants import Plant, PlantData, get_plant
+from ..plants import Plant, PlantArrays, get_plant
 from ..references import pack_references
 from .kernel import kernel_for
 from .result import RunSummary, SimulationResult
 from .structures import (CANCEL, CANCELLED, COMPLETED, DIVERGED, MODES, OUTCOME, PROGRESS, STATUS_SIZE, Logs,
-                         LoopInputs, SimSettings, Work)
+                         LoopInputs, SimSettings)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenarios.model import Scenario
@@ -41,19 +41,27 @@ if TYPE_CHECKING:  # pragma: no cover
 class CompiledScenario:
     """Everything the kernel takes for one scenario, plus what the result needs to be read.
 
-    The controller's data holds its mutable states; :func:`run_compiled` runs a fresh copy, so a
-    compiled scenario can be run any number of times.
+    The controller's data holds its mutable states; :func:`run_compiled` packs it afresh for every
+    run after the first, so a compiled scenario can be run any number of times.
     """
 
     scenario: "Scenario"
     plant: Plant
     controller: Controller
-    plant_data: PlantData
+    plant_arrays: PlantArrays
     controller_data: Any
     loop: LoopInputs
     Z0: np.ndarray
     state_blocks: tuple  # the controller's StateBlocks, in Z order
     steps: int
+    runs: int = 0  # how often it has run: the first run may use the controller's data as packed
+
+    @property
+    def plant_data(self):
+        """The plant as the loop's controllers see it (its function and arrays)."""
+        from ..plants import PlantData
+
+        return PlantData(self.plant.compiled_dynamics, *self.plant_arrays)
 
     @property
     def reference(self) -> np.ndarray:
@@ -160,7 +168,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     Z0 = np.concatenate([scenario.initial_state(), np.zeros(q * nf),
                          controller.initial_states(config, scenario, plant)])
     return CompiledScenario(
-        scenario=scenario, plant=plant, controller=controller, plant_data=plant.pack(scenario.plant.params),
+        scenario=scenario, plant=plant, controller=controller, plant_arrays=plant.pack(scenario.plant.params),
         controller_data=controller.pack(config, scenario, plant), loop=loop, Z0=Z0,
         state_blocks=tuple(controller.states(config, plant)), steps=steps,
     )
@@ -201,33 +209,17 @@ class RunControl:
         return 0.0 if not self.steps else min(1.0, float(self.status[PROGRESS]) / (self.steps + 1))
 
 
-def _fresh(value):
-    """A copy of every array in a (nested) named tuple: a run's own mutable controller states."""
-    if isinstance(value, np.ndarray):
-        return value.copy()
-    if isinstance(value, tuple) and hasattr(value, "_fields"):
-        return type(value)(*(_fresh(v) for v in value))
-    return value
-
-
-def allocate_work(compiled: CompiledScenario) -> Work:
-    """The state and buffers of one run (``Z`` set to the initial state)."""
-    plant, loop = compiled.plant, compiled.loop
-    q, n = plant.q, plant.n_states
-    size = compiled.Z0.size
-    return Work(
-        Z=compiled.Z0.copy(), Zs=compiled.Z0.copy(), dZ=np.zeros((4, size)), z=np.zeros(n), u=np.zeros(q),
-        us=np.zeros(q), ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q),
-        yd=np.zeros((q, max(plant.orders) + 1)), e_true=np.zeros(q),
-        final_states=np.zeros(size - n - q * loop.filter_den.size), x_buffer=np.zeros(n), f_buffer=np.zeros(q),
-        variables=np.zeros(1 + n + q), stack=np.zeros(MAX_STACK),
-        actuator_latch=np.full((loop.actuator.target.size, q), np.nan),
-        sensor_latch=np.full(loop.sensor.target.size, np.nan), same_reference=np.zeros(q, dtype=np.bool_),
-    )
+@functools.lru_cache(maxsize=64)
+def _no_logs(n: int, q: int, n_signals: int) -> Logs:
+    # metrics-only runs log nothing: the same empty arrays serve every run (never written)
+    return Logs(x=np.empty((0, n)), z=np.empty((0, n)), u=np.empty((0, q)), ua=np.empty((0, q)),
+                uf=np.empty((0, q)), controller=np.empty((0, n_signals, q)))
 
 
 def allocate_logs(rows: int, n: int, q: int, n_signals: int) -> Logs:
     """Preallocated log arrays (NaN until written)."""
+    if rows == 0:
+        return _no_logs(n, q, n_signals)
     return Logs(x=np.full((rows, n), np.nan), z=np.full((rows, n), np.nan), u=np.full((rows, q), np.nan),
                 ua=np.full((rows, q), np.nan), uf=np.full((rows, q), np.nan),
                 controller=np.full((rows, n_signals, q), np.nan))
@@ -243,16 +235,21 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
     logs = allocate_logs(rows, plant.n_states, plant.q, len(controller.signals))
     outputs, inputs = new_accumulators(plant.q)
     scenario = compiled.scenario
+    final_states = np.zeros(sum(b.size for b in compiled.state_blocks))
     metrics = MetricState(metric_settings(scenario.metrics.fault_time, scenario.metrics.band, scenario.sim.T),
-                          outputs, inputs)
+                          outputs, inputs, final_states)
     loop = compiled.loop._replace(sim=compiled.loop.sim._replace(log_every=int(log_every)))
-    work = allocate_work(compiled)
     control = control or RunControl()
     control.steps = compiled.steps
     status = control.status
     kernel = kernel_for(type(controller), is_builtin(controller))
-    n_valid = int(kernel(compiled.plant_data, _fresh(compiled.controller_data), loop, work, logs, metrics, status))
-    finals = _final_states(compiled, work.final_states)
+    # the controller's data holds its states: a rerun of the same compiled scenario packs it afresh
+    if compiled.runs:
+        compiled.controller_data = controller.pack(scenario.controller, scenario, plant)
+    compiled.runs += 1
+    data = compiled.controller_data
+    n_valid = int(kernel(plant.compiled_dynamics, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status))
+    finals = _final_states(compiled, final_states)
     outcome = OUTCOMES[int(status[OUTCOME])]
     if log_every:
         return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome)

@@ -52,15 +52,17 @@ import math
 import types
 
 import numba
+import numpy as np
 
 from ..controllers.base import controller_advance, controller_log, controller_output
-from ..faults.expressions import evaluate_program
+from ..faults.expressions import MAX_STACK, evaluate_program
 from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
 from ..metrics import accumulate
+from ..plants.base import PlantData
 from ..references import reference_derivatives
 from .cache import refresh
 from .numba_internals import unmanaged
-from .structures import CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, OUTCOME, PROGRESS, STATUS_EVERY
+from .structures import CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, OUTCOME, PROGRESS, STATUS_EVERY, Work
 
 # Reassociation lets LLVM vectorise the reductions (w^T theta) and contract a*b + c into FMAs;
 # no-NaN/no-inf assumptions are deliberately left out, so divergence checks stay exact.
@@ -203,23 +205,26 @@ def _rk4_update(Z, dZ, h, count):
         Z[r] += c * (dZ[0, r] + 2.0 * (dZ[1, r] + dZ[2, r]) + dZ[3, r])
 
 
-def closed_loop(plant, controller, loop, work, logs, metrics, status):
+def closed_loop(dynamics, plant_arrays, controller, loop, Z0, logs, metrics, status):
     """Run one closed-loop simulation; returns the number of valid samples.
 
     Parameters
     ----------
-    plant : PlantData
-        The plant's compiled dynamics ``f_i(x, u)``, parameters, orders and offsets.
+    dynamics : cfunc of ``PLANT_SIGNATURE``
+        The plant's compiled highest derivatives ``f_i(x, u)``.
+    plant_arrays : PlantArrays
+        Its parameters, orders and offsets.
     controller : the controller's ``Data``
         Its parameters and states (:mod:`fuzzyftc.controllers.base`); updated in place.
     loop : LoopInputs
         References, filter, actuator limits, faults, noise and the simulation settings.
-    work : Work
-        State (``work.Z`` holds the initial ``[x, filter, controller states]``) and buffers.
+    Z0 : float array
+        Initial ``[x, filter, controller states]``.
     logs : Logs
         Arrays with one row per logged sample.
     metrics : MetricState
-        Settings and accumulators of :func:`fuzzyftc.metrics.accumulate`.
+        Settings and accumulators of :func:`fuzzyftc.metrics.accumulate`, and the controller's
+        states at the last good sample.
     status : (STATUS_SIZE,) float array
         Shared with the caller: the loop writes ``PROGRESS`` and ``OUTCOME`` and stops when the
         caller sets ``CANCEL``.
@@ -229,15 +234,34 @@ def closed_loop(plant, controller, loop, work, logs, metrics, status):
     int
         Samples computed; ``steps + 1`` unless the run diverged (a non-finite value, or a state
         beyond ``bound``) or was cancelled, in which case the loop stops after the last good sample.
-
-    Every argument is reached through views without reference counting: the caller holds all of
-    them for the whole call.
     """
+    plant = PlantData(dynamics, plant_arrays.params, plant_arrays.orders, plant_arrays.offsets)
+    q = plant.orders.shape[0]
+    n = 0
+    for i in range(q):
+        n += plant.orders[i]
+    size = Z0.shape[0]
+    # state, stage buffers and work arrays, allocated once per run
+    work = Work(
+        Z=Z0.copy(), Zs=Z0.copy(), dZ=np.zeros((4, size)), z=np.zeros(n), u=np.zeros(q), us=np.zeros(q),
+        ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q),
+        yd=np.zeros((q, plant.orders.max() + 1)), e_true=np.zeros(q), x_buffer=np.zeros(n), f_buffer=np.zeros(q),
+        variables=np.zeros(1 + n + q), stack=np.zeros(MAX_STACK),
+        actuator_latch=np.full((loop.actuator.target.shape[0], q), np.nan),
+        sensor_latch=np.full(loop.sensor.target.shape[0], np.nan), same_reference=np.zeros(q, dtype=np.bool_),
+    )
+    # the work arrays stay alive until the time loop returns: its unmanaged views are safe
+    return time_loop(plant, controller, loop, work, logs, metrics, status)
+
+
+def time_loop(plant, controller, loop, work, logs, metrics, status):
+    """The time loop of :func:`closed_loop`, on unmanaged views of every array (the caller holds
+    all of them for the whole call)."""
     plant, controller, loop = unmanaged(plant), unmanaged(controller), unmanaged(loop)
     logs, metrics, status, work = unmanaged(logs), unmanaged(metrics), unmanaged(status), unmanaged(work)
     dt, steps, mode, substeps, bound, log_every = loop.sim
     Z, Zs, dZ, z, u, us, ua = work.Z, work.Zs, work.dZ, work.z, work.u, work.us, work.ua
-    yd, uf, final_states = work.yd, work.uf, work.final_states
+    yd, uf, final_states = work.yd, work.uf, metrics.final_states
     orders, offsets = plant.orders, plant.offsets
     reference, same_reference = loop.reference, work.same_reference
     for i in range(1, orders.shape[0]):
@@ -343,23 +367,27 @@ def closed_loop(plant, controller, loop, work, logs, metrics, status):
 def kernel_for(controller_type: type, builtin: bool = True):
     """:func:`closed_loop` compiled for one controller kind, its functions inlined.
 
-    The loop's code object is reused with globals in which the three controller entries are the
+    The loop's code objects are reused with globals in which the three controller entries are the
     kind's own functions (Numba's untyped inliner then treats them as the helpers above). The disk
     cache is keyed by the code and the argument types, and every controller's ``Data`` type is
     its own, so each kind has its own cache entry. A user's controller (``builtin`` false) is
     compiled once per process instead: its module may change between runs and its types may not
     be importable by the cache.
     """
-    entries = {name: numba.njit(inline="always")(getattr(controller_type, name))
-               for name in ("output", "advance", "log")}
     namespace = dict(globals())
-    namespace.update(controller_output=entries["output"], controller_advance=entries["advance"],
-                     controller_log=entries["log"])
-    function = types.FunctionType(closed_loop.__code__, namespace, closed_loop.__name__)
-    function.__qualname__, function.__module__ = closed_loop.__qualname__, closed_loop.__module__
-    function.__doc__ = closed_loop.__doc__
+    for name in ("output", "advance", "log"):
+        namespace[f"controller_{name}"] = numba.njit(inline="always")(getattr(controller_type, name))
+
+    def specialise(template, **flags):
+        function = types.FunctionType(template.__code__, namespace, template.__name__)
+        function.__qualname__, function.__module__ = template.__qualname__, template.__module__
+        function.__doc__ = template.__doc__
+        return numba.njit(cache=builtin, fastmath=FAST, **flags)(function)
+
+    namespace["time_loop"] = specialise(time_loop)
     # nogil: independent runs can share a process's threads (fuzzyftc.simulate_batch)
-    kernel = numba.njit(cache=builtin, nogil=True, fastmath=FAST)(function)
+    kernel = specialise(closed_loop, nogil=True)
     if builtin:
-        refresh(kernel)
+        for dispatcher in (kernel, namespace["time_loop"]):
+            refresh(dispatcher)
     return kernel

@@ -75,7 +75,6 @@ class Work(NamedTuple):
     uf: np.ndarray  # (q,) filtered command at the stage
     yd: np.ndarray  # (q, n_max + 1) reference derivatives at the stage
     e_true: np.ndarray  # (q,) tracking error of the true output
-    final_states: np.ndarray  # the controller's states at the last good sample
     x_buffer: np.ndarray  # (n,)
     f_buffer: np.ndarray  # (q,)
     variables: np.ndarray  # (1 + n + q,) t | x | u for the fault expressions
