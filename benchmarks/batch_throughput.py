@@ -30,9 +30,11 @@ def child(size: int, keep: str, workers: int) -> dict:
 
     t0 = time.perf_counter()
     base = fuzzyftc.load_scenario("paper-case3")
-    scenarios = [base.model_copy(update={"seed": i}) for i in range(size)]
-    for i, sc in enumerate(scenarios):  # vary a fault magnitude too: copies need their own fault list
-        sc.faults = [f.model_copy(update={"value": 3.0 + 0.001 * i}) if f.kind == "bias" else f for f in base.faults]
+    # copies that differ in the seed and a fault magnitude (model_copy: no validation per run, the
+    # values are valid by construction)
+    scenarios = [base.model_copy(update={"seed": i, "faults": [
+        f.model_copy(update={"value": 3.0 + 0.001 * i}) if f.kind == "bias" else f for f in base.faults]})
+        for i in range(size)]
     build = time.perf_counter() - t0
     fuzzyftc.simulate_batch(scenarios[:1], keep="metrics")  # load the compiled kernel
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -1,5 +1,5 @@
 """All benchmarks, side by side in one run: single run against the baselines, batch throughput and
-memory, cost growth. Results go to benchmarks/results/*.json; docs/performance.md discusses them.
+memory, cost growth, the controller kinds. Results go to benchmarks/results/*.json; docs/performance.md discusses them.
 
     python benchmarks/run_all.py [--quick]
 """
@@ -11,6 +11,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 
 import batch_throughput  # noqa: E402
+import controllers  # noqa: E402
 import cost_growth  # noqa: E402
 import single_run  # noqa: E402
 
@@ -23,3 +24,5 @@ if __name__ == "__main__":
     batch_throughput.main(quick)
     print("\n== cost growth ==")
     cost_growth.main(quick)
+    print("\n== controllers, and daffttc against the loop before controllers were components ==")
+    controllers.main(quick)

@@ -1,6 +1,7 @@
 """The benchmarks' baselines compute the same closed loop, and the benchmark scripts run."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -35,12 +36,18 @@ def test_python_control_baseline_simulates_the_same_loop():
 
 
 def test_benchmark_scripts_run_quick(tmp_path):
+    env = {**os.environ, "FUZZYFTC_BENCHMARK_RESULTS": str(tmp_path)}  # never into the source tree
     res = subprocess.run([sys.executable, str(BENCHMARKS / "run_all.py"), "--quick"], capture_output=True,
-                         text=True, timeout=600)
+                         text=True, timeout=600, env=env)
     assert res.returncode == 0, res.stderr[-2000:]
-    for name in ("single_run_quick", "batch_throughput_quick", "cost_growth_quick"):
-        data = json.loads((BENCHMARKS / "results" / f"{name}.json").read_text())
+    for name in ("single_run_quick", "batch_throughput_quick", "cost_growth_quick", "controllers_quick"):
+        data = json.loads((tmp_path / f"{name}.json").read_text())
         assert data
-    single = json.loads((BENCHMARKS / "results" / "single_run_quick.json").read_text())
+    controllers = json.loads((tmp_path / "controllers_quick.json").read_text())
+    assert {row["kind"] for row in controllers["controllers"]} == {"daffttc", "adaptive-fuzzy", "pid", "smc",
+                                                                   "computed-torque"}
+    assert all(row["ms_per_run"] > 0 for row in controllers["controllers"])
+    assert 0.3 < controllers["daffttc_against_baseline"]["ratio"] < 3  # both loops ran the same case
+    single = json.loads((tmp_path / "single_run_quick.json").read_text())
     assert single["numpy_max_state_difference"] <= 1e-6
     assert single["speedup_vs_numpy"] > 1 and single["flops_per_step"] > 0

@@ -130,7 +130,8 @@ def test_bound_divergence_on_paper_case3():
     np.testing.assert_array_equal(r.x, bounded.x[:k])
     np.testing.assert_array_equal(r.u, bounded.u[:k])
     assert np.all(np.abs(r.x) <= 0.6)
-    assert all(v["recovery_time"] == math.inf for v in r.metrics()["outputs"].values())
+    # the fault (5 s) is after this horizon: there is nothing to recover from, so it is undefined
+    assert all(v["recovery_time"] is None and v["recovered"] is None for v in r.metrics()["outputs"].values())
 
 
 def test_bound_divergence_unstable_user_plant():

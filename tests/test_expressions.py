@@ -224,11 +224,16 @@ def test_division_by_zero_at_run_time_is_inf_not_an_exception():
     assert compile_("1/t")(vector(*POINTS[0])) == math.inf
 
 
-def test_nesting_limit():
+def test_nesting_limit_counts_the_stack():
     deep = "(" * 40 + "t" + ")" * 40  # parentheses alone do not nest the tree
     assert compile_(deep)(vector(*POINTS[1])) == 5.0
-    with pytest.raises(ExpressionError, match="nesting"):
-        compile_("-" * 60 + "t")
+    # 60 negations are a deep tree but need a stack of one: allowed (the old tree-depth rule
+    # refused them, and a flat sum of 34 terms with them)
+    assert compile_("-" * 60 + "t")(vector(*POINTS[1])) == 5.0
+    assert compile_(" + ".join(["t"] * 34))(vector(*POINTS[1])) == 170.0
+    # a right-nested sum keeps every left operand on the stack: 70 deep is refused
+    with pytest.raises(ExpressionError, match="stack deeper than 64"):
+        compile_("(t + " * 70 + "t" + ")" * 70)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,11 +1,15 @@
 """The ``fuzzyftc`` command line (Typer + Rich).
 
-Exit codes: 0 success, 2 bad input (the message names the key, the value and what is allowed),
-3 a run that diverged (its outputs are written up to the divergence).
+Exit codes: 0 success; 2 bad input (one line naming the key, the value and what is allowed; also
+for a run too large to allocate and an unusable ``--out``); 3 a run that diverged (its outputs
+are written up to the divergence); 4 the plant's function failed during the run (its outputs are
+written up to then, marked invalid); 130 interrupted (Ctrl-C: the output folder keeps its
+previous contents).
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import sys
@@ -25,6 +29,8 @@ errors = Console(stderr=True)
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_PLANT_ERROR = 4
+EXIT_INTERRUPTED = 130
 
 SetOption = Annotated[Optional[list[str]], typer.Option(
     "--set", "-s", help="Override a scenario key, KEY=VALUE (value read as TOML), e.g. controller.gamma=3")]
@@ -40,22 +46,39 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT):
 
 
 def _import_modules(modules):
+    """Import the user's modules that register plants or controllers.
+
+    A ``.py`` file is loaded under a private name derived from its path, so that a file called
+    ``json.py`` does not replace the standard module; whatever it raises, ``sys.exit`` included,
+    is one line and exit code 2.
+    """
     for spec in modules or []:
         try:
             if spec.endswith(".py"):
                 path = Path(spec)
                 if not path.is_file():
                     _fail(f"--module {spec}: no such file")
-                module_spec = importlib.util.spec_from_file_location(path.stem, path)
+                digest = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
+                name = f"fuzzyftc_user_module_{path.stem if path.stem.isidentifier() else 'file'}_{digest}"
+                module_spec = importlib.util.spec_from_file_location(name, path)
                 module = importlib.util.module_from_spec(module_spec)
-                sys.modules[path.stem] = module
-                module_spec.loader.exec_module(module)
+                sys.modules[name] = module
+                try:
+                    module_spec.loader.exec_module(module)
+                except BaseException:
+                    sys.modules.pop(name, None)
+                    raise
             else:
                 importlib.import_module(spec)
         except typer.Exit:
             raise
-        except Exception as exc:  # a user's module: report what it raised, without a traceback
-            _fail(f"--module {spec}: importing it failed: {type(exc).__name__}: {exc}")
+        except SystemExit as exc:
+            _fail(f"--module {spec}: it called sys.exit({exc.code!r}) while being imported")
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # a user's module: report what it raised, without a traceback
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            _fail(f"--module {spec}: importing it failed: {type(exc).__name__}: {message}")
 
 
 def _load(scenario: str, overrides):
@@ -71,17 +94,28 @@ def run(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write the results into")] = Path("out/run"),
     set_: SetOption = None,
     module: ModuleOption = None,
+    no_trajectory: Annotated[bool, typer.Option(
+        "--no-trajectory", help="Keep the metrics only: no trajectory files or figure, memory independent of T")] = False,
 ):
     """Simulate one scenario; write trajectory.csv/.parquet, metrics.json, figure.png, scenario.toml."""
-    from .outputs import write_run
-    from .simulation import simulate
+    from .outputs import atomic_folder, check_output_folder, write_run
+    from .simulation import simulate, simulate_batch
 
     _import_modules(module)
     sc = _load(scenario, set_)
-    with console.status(f"simulating {sc.name} (the first run of a session compiles the kernel)"):
-        result = simulate(sc)
-        write_run(result, out)
+    try:
+        check_output_folder(out)
+        with console.status(f"simulating {sc.name} (the first run of a session compiles the kernel)"):
+            result = simulate_batch([sc], keep="metrics", workers=1)[0] if no_trajectory else simulate(sc)
+            with atomic_folder(out) as staging:
+                write_run(result, staging, trajectory=not no_trajectory)
+    except ScenarioError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        _fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
     _summary(result, out)
+    if result.outcome == "plant_error":
+        _fail(f"{sc.name}: {result.failure}; outputs written up to then in {out}, marked invalid", EXIT_PLANT_ERROR)
     if result.diverged:
         _fail(f"{sc.name}: the run diverged at t = {result.diverged_at:g} s "
               f"(a non-finite value or a state beyond sim.divergence_bound = {sc.sim.divergence_bound:g}); "
@@ -96,18 +130,22 @@ def _summary(result, out):
     table.add_column("output")
     for col in ("rmse", "rmse last 1/4", "peak after fault", "recovery [s]"):
         table.add_column(col, justify="right")
+    def fmt(value, spec=".4f"):
+        if value is None:
+            return "—"
+        return "never" if value == float("inf") else format(value, spec)
+
     for name, v in m["outputs"].items():
-        rec = v.get("recovery_time")
-        table.add_row(name, f"{v['rmse']:.4f}", f"{v['rmse_last_quarter']:.4f}",
-                      f"{v['peak_after_fault']:.4f}" if "peak_after_fault" in v else "—",
-                      ("never" if rec == float("inf") else f"{rec:.2f}") if rec is not None else "—")
+        table.add_row(name, fmt(v["rmse"]), fmt(v["rmse_last_quarter"]), fmt(v.get("peak_after_fault")),
+                      fmt(v.get("recovery_time"), ".2f"))
     console.print(table)
     limited = result.scenario.actuator.limit is not None
     for name, v in m["inputs"].items():
-        finals = "".join(f", {key[:-6]}(T) {value:.3f}" for key, value in v.items() if key.endswith("_final"))
-        saturated = f", saturated {v['saturated_time']:.2f} s" if limited else ""
-        console.print(f"  {name}: peak {v['u_peak']:.3f}, rms {v['u_rms']:.3f}, chattering {v['chattering']:.1f}/s, "
-                      f"energy {v['energy']:.4g}{saturated}{finals}", highlight=False)
+        finals = "".join(f", {key[:-6]}(T) {fmt(value, '.3f')}" for key, value in v.items() if key.endswith("_final"))
+        saturated = f", saturated {fmt(v['saturated_time'], '.2f')} s" if limited else ""
+        console.print(f"  {name}: peak {fmt(v['u_peak'], '.3f')}, rms {fmt(v['u_rms'], '.3f')}, chattering "
+                      f"{fmt(v['chattering'], '.1f')}/s, energy {fmt(v['energy'], '.4g')}{saturated}{finals}",
+                      highlight=False)
     console.print(f"written to {out}/", highlight=False)
 
 
@@ -117,9 +155,16 @@ def reproduce(
     sweep: Annotated[bool, typer.Option(help="Rerun the K, Q sensitivity study (A2) for the report")] = True,
 ):
     """Run the paper's three cases and the ambiguity alternatives; write DIR/paper-caseN/ and DIR/report.html."""
+    from .outputs import check_output_folder
     from .report import reproduce as reproduce_all
 
-    path = reproduce_all(out, console=console, sweep=sweep)
+    try:
+        check_output_folder(out)
+        path = reproduce_all(out, console=console, sweep=sweep)
+    except ScenarioError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        _fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
     console.print(f"report: {path}", highlight=False)
 
 
@@ -174,7 +219,22 @@ def show(
 
 
 def main():
-    app()
+    """The console entry point: every command, with a last line of defence so that an input problem
+    is one line and exit code 2, Ctrl-C exit code 130, and never a traceback."""
+    try:
+        code = app(standalone_mode=False)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except (typer.Abort, KeyboardInterrupt):  # Ctrl-C, as Typer reports it
+        errors.print("[bold red]interrupted[/]", highlight=False)
+        sys.exit(EXIT_INTERRUPTED)
+    except typer.TyperException as exc:  # usage errors (an unknown option, a missing argument)
+        exc.show()
+        sys.exit(getattr(exc, "exit_code", EXIT_BAD_INPUT))
+    except ScenarioError as exc:
+        errors.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        sys.exit(EXIT_BAD_INPUT)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

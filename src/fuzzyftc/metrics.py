@@ -123,67 +123,83 @@ def accumulate(k, t, error, u, ua, limit, settings, outputs, inputs):
         row[LAST_US2] = us2
 
 
-def _root_mean(total: float, count: float) -> float:
-    return math.sqrt(total / count) if count else math.nan
+def _root_mean_or_none(total: float, count: float):
+    return math.sqrt(total / count) if count else None
 
 
 def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float, fault_time: float | None,
              complete: bool, output_names, input_names, final_states=None) -> tuple[dict, dict]:
-    """``(per-output, per-input)`` metric dictionaries from the accumulators."""
+    """``(per-output, per-input)`` metric dictionaries from the accumulators.
+
+    A metric that is undefined for this run is ``None``: a window without samples (no sample
+    after a fault that starts after the horizon), a total variation or integral over fewer than
+    two samples, anything over zero samples.
+    """
     per_output = {}
     for name, row in zip(output_names, outputs):
         entry = {
-            "rmse": _root_mean(row[SUM_E2], row[COUNT]),
-            "rmse_last_quarter": _root_mean(row[SUM_E2_LAST], row[COUNT_LAST]),
-            "iae": dt * (row[SUM_ABS] - 0.5 * (row[FIRST_ABS] + row[LAST_ABS])) if samples > 1 else 0.0,
-            "max_abs_error": float(row[MAX_ABS]) if samples else math.nan,
+            "rmse": _root_mean_or_none(row[SUM_E2], row[COUNT]),
+            "rmse_last_quarter": _root_mean_or_none(row[SUM_E2_LAST], row[COUNT_LAST]),
+            "iae": dt * (row[SUM_ABS] - 0.5 * (row[FIRST_ABS] + row[LAST_ABS])) if samples > 1 else None,
+            "max_abs_error": float(row[MAX_ABS]) if samples else None,
         }
         if fault_time is not None:
+            after = row[COUNT_AFTER] > 0
             last_outside = int(row[LAST_OUTSIDE])
-            if not complete or last_outside == samples - 1:
+            if not after:
+                recovery = None  # no sample at or after the fault: nothing to recover from, or to see
+            elif not complete or last_outside == samples - 1:
                 recovery = math.inf
             elif last_outside < 0:
                 recovery = 0.0
             else:
                 recovery = (last_outside + 1) * dt - fault_time
             entry.update({
-                "rmse_before_fault": _root_mean(row[SUM_E2_BEFORE], row[COUNT_BEFORE]),
-                "rmse_after_fault": _root_mean(row[SUM_E2_AFTER], row[COUNT_AFTER]),
-                "peak_after_fault": float(row[PEAK_AFTER]) if row[COUNT_AFTER] else math.nan,
+                "rmse_before_fault": _root_mean_or_none(row[SUM_E2_BEFORE], row[COUNT_BEFORE]),
+                "rmse_after_fault": _root_mean_or_none(row[SUM_E2_AFTER], row[COUNT_AFTER]),
+                "peak_after_fault": float(row[PEAK_AFTER]) if after else None,
                 "recovery_time": recovery,
-                "recovered": math.isfinite(recovery),
+                "recovered": None if recovery is None else math.isfinite(recovery),
             })
         per_output[name] = entry
     per_input = {}
     for name, row in zip(input_names, inputs):
         entry = {
-            "u_peak": float(row[PEAK_U]) if samples else math.nan,
-            "u_rms": _root_mean(row[SUM_U2], samples),
-            "ua_peak": float(row[PEAK_UA]) if samples else math.nan,
-            "chattering": float(row[VARIATION]) / ((samples - 1) * dt) if samples > 1 else 0.0,
-            "saturated_time": float(row[SATURATED]) * dt,
-            "energy": dt * (row[SUM_US2] - 0.5 * (row[FIRST_US2] + row[LAST_US2])) if samples > 1 else 0.0,
+            "u_peak": float(row[PEAK_U]) if samples else None,
+            "u_rms": _root_mean_or_none(row[SUM_U2], samples),
+            "ua_peak": float(row[PEAK_UA]) if samples else None,
+            "chattering": float(row[VARIATION]) / ((samples - 1) * dt) if samples > 1 else None,
+            "saturated_time": float(row[SATURATED]) * dt if samples else None,
+            "energy": dt * (row[SUM_US2] - 0.5 * (row[FIRST_US2] + row[LAST_US2])) if samples > 1 else None,
         }
         for state, values in (final_states or {}).items():
-            entry[f"{state}_final"] = float(values[len(per_input)]) if samples else math.nan
+            entry[f"{state}_final"] = float(values[len(per_input)]) if samples else None
         if fault_time is not None:
-            entry["u_peak_after_fault"] = float(row[PEAK_U_AFTER])
+            entry["u_peak_after_fault"] = float(row[PEAK_U_AFTER]) if row[COUNT_AFTER] else None
         per_input[name] = entry
     return per_output, per_input
 
 
 def metrics_dict(scenario, plant, outputs, inputs, samples: int, diverged_at: float | None,
-                 final_states: dict | None = None) -> dict:
+                 final_states: dict | None = None, outcome: str = "completed", failure: str | None = None) -> dict:
     """The JSON-ready metrics of one run (see the module docstring); ``final_states`` maps a
-    controller state to its values (one per input) at the last sample."""
+    controller state to its values (one per input) at the last sample.
+
+    ``outcome`` is ``completed``, ``diverged``, ``cancelled`` or ``plant_error``; ``valid`` is false
+    when the run did not run its course for a reason other than divergence (cancelled, or the
+    plant's function failed: ``failure`` says where), so that its numbers are not read as a result.
+    """
     fault_time = scenario.metrics.fault_time
     per_output, per_input = finalize(outputs, inputs, samples=samples, dt=scenario.sim.dt,
-                                     fault_time=fault_time, complete=diverged_at is None,
+                                     fault_time=fault_time, complete=outcome == "completed",
                                      output_names=plant.output_names, input_names=plant.input_names,
                                      final_states=final_states)
     return {
         "scenario": scenario.name,
-        "bounded": diverged_at is None,
+        "outcome": outcome,
+        "valid": outcome in ("completed", "diverged"),
+        "failure": failure,
+        "bounded": outcome == "completed",
         "diverged_at": diverged_at,
         "fault_time": fault_time,
         "band": scenario.metrics.band,

@@ -1,26 +1,135 @@
-"""Writing one run to a folder: trajectory (CSV, Parquet), metrics (JSON), figure, resolved scenario."""
+"""Writing results to a folder, all or nothing.
+
+Every command writes into a fresh temporary folder beside its target and, when everything is
+written, swaps it into place with renames (Ctrl-C is held off for the two renames), so an
+interrupted command leaves the previous complete output or none, never a mix. Nothing is ever
+written through an existing path: the files are created in the new folder, so a symbolic link in
+the old output cannot redirect a write. A target folder is only replaced if fuzzyftc wrote it (it
+holds the marker file, or only names fuzzyftc writes); one with other files is refused.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shutil
+import signal
+import tempfile
+import threading
+import uuid
 from pathlib import Path
 
 from .metrics import to_json_ready
-from .scenarios import dump_scenario
+from .scenarios import ScenarioError, dump_scenario
 
 FILES = ("trajectory.csv", "trajectory.parquet", "metrics.json", "figure.png", "scenario.toml")
+MARKER = ".fuzzyftc-output"  # in every folder fuzzyftc writes: it may replace that folder later
+_OURS = {*FILES, MARKER, "report.html", "summary.json", "kq_sensitivity.png"}
 
 
-def write_run(result, out_dir: str | Path) -> Path:
-    """Write ``result`` into ``out_dir`` (created if needed); returns the folder."""
+def _replaceable(folder: Path) -> bool:
+    if (folder / MARKER).is_file():
+        return True
+    for entry in folder.iterdir():
+        if entry.name not in _OURS and not (entry.is_dir() and not entry.is_symlink() and _replaceable(entry)):
+            return False
+    return True
+
+
+def check_output_folder(target: str | Path, option: str = "--out") -> Path:
+    """Refuse, before any work, a target that cannot take the output (:class:`ScenarioError`).
+
+    The target must not be a symbolic link or a file; if it exists it must be a folder fuzzyftc
+    wrote; the nearest existing folder above it must let us create a folder in it (checked by
+    creating and removing one).
+    """
+    target = Path(target)
+    if target.is_symlink():
+        raise ScenarioError(f"{option} {target}: is a symbolic link; give the folder itself")
+    if target.exists():
+        if not target.is_dir():
+            raise ScenarioError(f"{option} {target}: exists and is not a folder")
+        if not _replaceable(target):
+            raise ScenarioError(f"{option} {target}: exists and holds files fuzzyftc did not write; "
+                                "choose another folder or empty this one")
+    ancestor = target.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ScenarioError(f"{option} {target}: {ancestor} is a file, not a folder")
+    try:
+        Path(tempfile.mkdtemp(prefix=".fuzzyftc-probe-", dir=ancestor)).rmdir()
+    except OSError as exc:
+        raise ScenarioError(f"{option} {target}: cannot create a folder in {ancestor} "
+                            f"({exc.strerror or exc})") from None
+    return target
+
+
+@contextlib.contextmanager
+def _holding_interrupts():
+    """Hold SIGINT back (it is delivered afterwards) while the output is swapped into place."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+@contextlib.contextmanager
+def atomic_folder(target: str | Path, option: str = "--out"):
+    """Yield a fresh folder to write into; on success it becomes ``target`` (replacing a previous
+    output whole), on any error or interrupt it is removed and ``target`` is left as it was."""
+    target = check_output_folder(target, option)
+    parent = target.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=parent))
+    except OSError as exc:
+        raise ScenarioError(f"{option} {target}: cannot be created ({exc.strerror or exc})") from None
+    try:
+        (staging / MARKER).write_text("written by fuzzyftc; it may replace this folder\n")
+        yield staging
+        _sync(staging)
+        with _holding_interrupts():
+            if target.exists():
+                retired = parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
+                os.rename(target, retired)
+                os.rename(staging, target)
+                shutil.rmtree(retired, ignore_errors=True)
+            else:
+                os.rename(staging, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def _sync(folder: Path) -> None:
+    """Flush the new files to disk before they replace the old ones."""
+    for path in folder.rglob("*"):
+        if path.is_file():
+            with open(path, "rb") as handle:
+                os.fsync(handle.fileno())
+
+
+def write_run(result, out_dir: str | Path, trajectory: bool = True) -> Path:
+    """Write ``result`` into the folder ``out_dir`` (a fresh one, see :func:`atomic_folder`).
+
+    ``trajectory=False`` writes the metrics and the resolved scenario only (a metrics-only run
+    has no trajectory to write).
+    """
     from .plotting import plot_result
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    frame = result.to_pandas()
-    frame.to_csv(out / "trajectory.csv", index=False, float_format="%.10g")
-    frame.to_parquet(out / "trajectory.parquet", index=False)
     (out / "metrics.json").write_text(json.dumps(to_json_ready(result.metrics()), indent=2) + "\n")
     (out / "scenario.toml").write_text(dump_scenario(result.scenario))
-    plot_result(result, path=out / "figure.png")
+    if trajectory:
+        frame = result.to_pandas()
+        frame.to_csv(out / "trajectory.csv", index=False, float_format="%.10g")
+        frame.to_parquet(out / "trajectory.parquet", index=False)
+        plot_result(result, path=out / "figure.png")
     return out

@@ -93,6 +93,10 @@ class ComputedTorque(Controller):
             if key not in plant.choices and (isinstance(value, bool) or not isinstance(value, (int, float))
                                              or not math.isfinite(value)):
                 raise ValueError(f"controller.model_params.{key} = {value!r}: expected a finite number")
+        try:
+            plant.check_params(config.model_params)
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("plant.params.", "controller.model_params.")) from None
         return config.model_copy(update={"K": K[0] if len(set(plant.orders)) == 1 else K})
 
     def pack(self, config, scenario, plant):
@@ -140,6 +144,9 @@ def invert_model(data, t, z, plant):
     docstring); leaves the solution in ``data.command`` and ``|f_i - v_i|`` in ``data.residual``."""
     q = data.orders.shape[0]
     for iteration in range(data.iterations + 1):
+        for i in range(q):  # a model that fails leaves NaN: the command turns non-finite, the run stops
+            data.f0[i] = math.nan
+            data.f1[i] = math.nan
         plant.dynamics(t, z, data.command, data.model_params, data.f0)
         converged = True
         for i in range(q):

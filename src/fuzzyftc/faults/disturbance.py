@@ -21,12 +21,13 @@ import numpy as np
 def gaussian_samples(rng: np.random.Generator, n_samples: int, mean, variance, clip: float) -> np.ndarray:
     """``(n_samples, len(mean))`` draws of ``mean + sqrt(variance) N(0, 1)``, clipped to ``mean +- clip``.
 
-    A zero variance gives exactly ``mean`` (and draws nothing, so other streams do not shift).
+    A zero variance gives exactly ``mean`` as one row ``(1, len(mean))``, which the loop holds for
+    every sample (and draws nothing, so other streams do not shift).
     """
     mean = np.asarray(mean, dtype=float)
     variance = np.asarray(variance, dtype=float)
     if not np.any(variance > 0):
-        return np.broadcast_to(mean, (n_samples, mean.size)).astype(float).copy()
+        return mean.reshape(1, -1).copy()
     draws = mean + np.sqrt(variance) * rng.standard_normal((n_samples, mean.size))
     if math.isfinite(clip):
         draws = np.clip(draws, mean - clip, mean + clip)

@@ -20,6 +20,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from ..limits import MAX_EXPRESSION_LENGTH
+
 # op codes
 CONST, VAR, ADD, SUB, MUL, DIV, POW, NEG = range(8)
 _UNARY = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "exp", "log",
@@ -52,9 +54,17 @@ class Program:
         return not self.uses
 
     def __call__(self, variables) -> float:
+        variables = np.ascontiguousarray(variables, dtype=np.float64).ravel()
+        needed = int(max((self.args[p] for p in range(self.ops.size) if self.ops[p] == VAR), default=-1)) + 1
+        if variables.size < needed:
+            raise ExpressionError(f"expression {self.source!r} reads variable {needed - 1}, but {variables.size} "
+                                  f"variables were given")
         stack = np.empty(MAX_STACK)
-        return evaluate_program(self.ops, self.args, 0, self.ops.size,
-                                np.asarray(variables, dtype=np.float64), stack)
+        return evaluate_program(self.ops, self.args, 0, self.ops.size, variables, stack)
+
+
+def _clip(source: str, limit: int = 60) -> str:
+    return source if len(source) <= limit else source[:limit] + f"... ({len(source):,} characters)"
 
 
 def _allowed_text(variables) -> str:
@@ -90,34 +100,46 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
         return Program(str(source), np.array([CONST], np.int64), np.array([float(source)]))
     if not isinstance(source, str):
         raise ExpressionError(f"expected a number or an expression string, got {type(source).__name__}")
+    if len(source) > MAX_EXPRESSION_LENGTH:
+        raise ExpressionError(f"expression of {len(source):,} characters: at most {MAX_EXPRESSION_LENGTH:,}")
     try:
         tree = ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"expression {source!r} does not parse: {exc.msg}") from None
+        raise ExpressionError(f"expression {_clip(source)!r} does not parse: {exc.msg}") from None
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"expression {_clip(source)!r} is nested too deeply to parse") from None
     ops: list[int] = []
     args: list[float] = []
     uses: set[str] = set()
     allowed = _allowed_text(list(variables) + [f"{k}[i]" for k in indexed])
 
     def refuse(what: str):
-        raise ExpressionError(f"expression {source!r} refused: {what} is not allowed; allowed: {allowed}")
+        raise ExpressionError(f"expression {_clip(source)!r} refused: {what} is not allowed; allowed: {allowed}")
+
+    height = [0, 0]  # the program's stack: current and greatest height
+
+    def push(op, arg):
+        ops.append(op)
+        args.append(arg)
+        if op in (CONST, VAR):
+            height[0] += 1
+        elif op >= BINARY_BASE or op in (ADD, SUB, MUL, DIV, POW):
+            height[0] -= 1
+        height[1] = max(height[1], height[0])
+        if height[1] > MAX_STACK:
+            refuse(f"an expression that needs a stack deeper than {MAX_STACK} (nested this deep)")
 
     def emit(node, depth):
-        if depth > MAX_STACK // 2:
-            refuse("nesting this deep")
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 refuse(f"the literal {node.value!r}")
-            ops.append(CONST)
-            args.append(float(node.value))
+            push(CONST, float(node.value))
         elif isinstance(node, ast.Name):
             if node.id in variables:
-                ops.append(VAR)
-                args.append(float(variables[node.id]))
+                push(VAR, float(variables[node.id]))
                 uses.add(node.id)
             elif node.id in CONSTANTS:
-                ops.append(CONST)
-                args.append(CONSTANTS[node.id])
+                push(CONST, CONSTANTS[node.id])
             else:
                 refuse(f"the name {node.id!r}")
         elif isinstance(node, ast.Subscript):
@@ -130,8 +152,7 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
             first, length = indexed[base.id]
             if not 0 <= index.value < length:
                 refuse(f"the index {base.id}[{index.value}] (valid: 0 to {length - 1})")
-            ops.append(VAR)
-            args.append(float(first + index.value))
+            push(VAR, float(first + index.value))
             uses.add(f"{base.id}[{index.value}]")
         elif isinstance(node, ast.BinOp):
             op = _BINOPS.get(type(node.op))
@@ -140,15 +161,13 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
                 refuse(f"the operator {type(node.op).__name__}{hint}")
             emit(node.left, depth + 1)
             emit(node.right, depth + 1)
-            ops.append(op)
-            args.append(0.0)
+            push(op, 0.0)
         elif isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.UAdd):
                 emit(node.operand, depth + 1)
             elif isinstance(node.op, ast.USub):
                 emit(node.operand, depth + 1)
-                ops.append(NEG)
-                args.append(0.0)
+                push(NEG, 0.0)
             else:
                 refuse(f"the operator {type(node.op).__name__}")
         elif isinstance(node, ast.Call):
@@ -167,12 +186,14 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
                 refuse(f"{name}() with {len(node.args)} arguments (it takes {arity})")
             for a in node.args:
                 emit(a, depth + 1)
-            ops.append(code)
-            args.append(0.0)
+            push(code, 0.0)
         else:
             refuse(f"the construct {type(node).__name__}")
 
-    emit(tree.body, 0)
+    try:
+        emit(tree.body, 0)
+    except RecursionError:
+        raise ExpressionError(f"expression {_clip(source)!r} is nested too deeply") from None
     program = Program(source, np.asarray(ops, np.int64), np.asarray(args, np.float64), frozenset(uses))
     if program.is_constant:  # fold: a constant expression runs as one op
         value = program(np.zeros(1))

@@ -140,6 +140,9 @@ class Plant:
         One line for ``fuzzyftc presets`` and the report.
     x0 : tuple of float
         A sensible default initial state.
+    positive, non_negative : tuple of str
+        Parameters that must be ``> 0`` (masses, inertias, lengths) or ``>= 0`` (spring constants,
+        friction); scenarios that give other values are refused with a message.
     """
 
     name: str
@@ -152,8 +155,13 @@ class Plant:
     units: dict[str, str] = field(default_factory=dict)
     description: str = ""
     x0: tuple[float, ...] = ()
+    positive: tuple[str, ...] = ()
+    non_negative: tuple[str, ...] = ()
 
     def __post_init__(self):
+        if callable(self.dynamics) and not isinstance(self.dynamics, PlantDynamics) and not hasattr(self.dynamics, "address"):
+            # a plain function (not decorated with @plant_dynamics): decorate it here
+            object.__setattr__(self, "dynamics", PlantDynamics(self.dynamics))
         if not self.orders or any(int(n) < 1 for n in self.orders):
             raise ValueError(f"plant {self.name!r}: orders must be positive integers, got {self.orders}")
         n = sum(self.orders)
@@ -171,6 +179,18 @@ class Plant:
         for key, allowed in self.choices.items():
             if self.defaults.get(key) not in allowed:
                 raise ValueError(f"plant {self.name!r}: default of {key!r} must be one of {allowed}")
+        for key in (*self.positive, *self.non_negative):
+            if key not in self.defaults:
+                raise ValueError(f"plant {self.name!r}: {key!r} is constrained but not a parameter")
+
+    def check_params(self, params: dict) -> None:
+        """Raise ``ValueError`` naming the parameter if a physical constraint is violated."""
+        for key in self.positive:
+            if key in params and not params[key] > 0:
+                raise ValueError(f"plant.params.{key} = {params[key]!r}: must be > 0 for {self.name}")
+        for key in self.non_negative:
+            if key in params and not params[key] >= 0:
+                raise ValueError(f"plant.params.{key} = {params[key]!r}: must be >= 0 for {self.name}")
 
     @property
     def compiled_dynamics(self):
@@ -214,3 +234,71 @@ class Plant:
                 value = self.choices[key].index(value)
             values.append(float(value))
         return np.asarray(values, dtype=np.float64)
+
+
+def _first_line(exc: BaseException) -> str:
+    """The line of an exception's message that says what went wrong (Numba's are long)."""
+    import re
+
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    for line in lines:
+        if not line.startswith(("Failed in nopython mode", "During:", "File ", "^", "- Resolution failure")):
+            return line[:300]
+    return (lines[0] if lines else type(exc).__name__)[:300]
+
+
+def check_plant(plant: Plant) -> None:
+    """Refuse, with one line (``ValueError``), dynamics the compiled loop could not run.
+
+    Checks the signature ``f(t, x, u, params, out)``, that Numba compiles it to the loop's
+    callback, and a trial call at the plant's ``x0`` with ``u = 0`` and the default parameters,
+    compiled with bounds checking: no index out of range, nothing returned (the derivatives go
+    into ``out``), every ``out[i]`` written, all finite.
+    """
+    import inspect
+    import math
+
+    name = plant.name
+    dynamics = plant.dynamics
+    py_func = dynamics.py_func if isinstance(dynamics, PlantDynamics) else getattr(dynamics, "_pyfunc", None)
+    if py_func is None:
+        return  # a compiled cfunc given directly: only the loop can call it
+    try:
+        parameters = list(inspect.signature(py_func).parameters.values())
+    except (TypeError, ValueError):
+        parameters = []
+    positional = [p for p in parameters if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    if len(positional) != 5 or len(parameters) != 5:
+        raise ValueError(f"plant {name!r}: its dynamics must have the signature f(t, x, u, params, out), got "
+                         f"{getattr(py_func, '__name__', 'f')}{inspect.signature(py_func) if parameters else '(?)'}")
+    n, q = plant.n_states, plant.q
+    params = plant.pack_params(dict(plant.defaults))
+    x = np.asarray(plant.x0, dtype=np.float64)
+    u = np.zeros(q)
+    out = np.full(q, np.nan)
+    sentinel = out.copy()
+    try:
+        trial = numba.njit(boundscheck=True, error_model="python")(py_func)
+        returned = trial(0.0, x, u, params, out)
+    except numba.core.errors.NumbaError as exc:
+        raise ValueError(f"plant {name!r}: its dynamics do not compile with Numba: {_first_line(exc)}") from None
+    except IndexError as exc:
+        raise ValueError(f"plant {name!r}: its dynamics index out of range on a trial call (x has {n} entries, "
+                         f"u and out {q}, params {params.size}): {_first_line(exc)}") from None
+    except Exception as exc:
+        raise ValueError(f"plant {name!r}: its dynamics failed on a trial call f(0, x0, u = 0, defaults, out): "
+                         f"{type(exc).__name__}: {_first_line(exc)}") from None
+    if returned is not None:
+        raise ValueError(f"plant {name!r}: its dynamics return {returned!r}; write the {q} highest derivatives into "
+                         "out[0..q-1] and return nothing")
+    unwritten = [i for i in range(q) if np.isnan(out[i]) and np.isnan(sentinel[i])]
+    if unwritten:
+        raise ValueError(f"plant {name!r}: its dynamics leave out[{unwritten[0]}] unwritten; write every one of the "
+                         f"{q} highest derivatives into out")
+    if not all(math.isfinite(v) for v in out):
+        raise ValueError(f"plant {name!r}: its dynamics give {out.tolist()} at x0 with u = 0: not finite")
+    try:
+        plant.compiled_dynamics
+    except Exception as exc:
+        raise ValueError(f"plant {name!r}: its dynamics do not compile with Numba: {_first_line(exc)}") from None

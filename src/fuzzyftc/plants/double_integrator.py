@@ -34,4 +34,6 @@ DOUBLE_INTEGRATOR = Plant(
     units={"x11": "m", "x12": "m/s", "u1": "N"},
     description="double integrator y'' = u/m (linear; closed-form checks)",
     x0=(0.0, 0.0),
+    positive=("m",),
+    non_negative=(),
 )

@@ -44,4 +44,6 @@ SINGLE_PENDULUM = Plant(
     units={"x11": "rad", "x12": "rad/s", "u1": "N·m"},
     description="single inverted pendulum with a saturating (nonaffine) motor",
     x0=(0.3, 0.0),
+    positive=("m", "l", "g", "tau_max"),
+    non_negative=("c",),
 )

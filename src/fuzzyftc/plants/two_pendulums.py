@@ -65,4 +65,6 @@ TWO_PENDULUMS = Plant(
     units={"x11": "rad", "x12": "rad/s", "x21": "rad", "x22": "rad/s", "u1": "N·m", "u2": "N·m"},
     description="two inverted pendulums joined by a spring, eq. (38), Table 4",
     x0=(math.pi / 6, 0.0, math.pi / 6, 0.0),
+    positive=("m1", "m2", "j1", "j2", "r", "g"),
+    non_negative=("k",),
 )

@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ..metrics import to_json_ready
-from ..outputs import write_run
+from ..outputs import atomic_folder, write_run
 from ..scenarios import load_scenario
 from ..simulation import simulate_batch
 from ..studies import PAPER_CASES, gain_sweep
@@ -44,12 +44,16 @@ def _summary(result) -> dict:
 
 def reproduce(out_dir, console: Console | None = None, sweep: bool = True) -> Path:
     """Run everything the report shows and write ``out_dir/report.html``; returns its path."""
+    console = console or Console()
+    target = Path(out_dir)
+    with atomic_folder(target) as staging:  # all or nothing: an interrupt leaves the previous report
+        _reproduce_into(staging, console, sweep)
+    return target / "report.html"
+
+
+def _reproduce_into(out: Path, console: Console, sweep: bool) -> Path:
     from ..plotting import plot_sensitivity
     from .html import render_report
-
-    console = console or Console()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
 
     cases = {name: load_scenario(name) for name in PAPER_CASES}
     variants = [(case, label, load_scenario(case, ov)) for case in PAPER_CASES for label, ov in ROBUST_VARIANTS]

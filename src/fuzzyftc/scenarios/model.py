@@ -15,8 +15,9 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import ConfigDict, Field, create_model, field_validator, model_validator
 
-from ..config_types import (NonNegative, NumberOrExpression, Positive, PositiveOrList, Real, RealOrList, Section,
-                            real)
+from ..config_types import (Count, NonNegative, NumberOrExpression, Positive, PositiveOrList, Real, RealOrList,
+                            Section, freeze_section, real, set_resolved)
+from ..limits import MAX_FAULTS, MAX_RULES, MAX_SEED, MAX_STEPS, MAX_SUBSTEPS
 from ..controllers import DEFAULT_KIND, ControllerConfig, controller_kinds, get_controller
 from ..faults import actuator as actuator_faults
 from ..faults import sensor as sensor_faults
@@ -70,7 +71,7 @@ class FuzzyConfig(Section):
 class FilterConfig(Section):
     """``[filter]``: Butterworth low-pass ``H_L(s)`` (Fig. 1, Table 2, eq. 40; A5)."""
 
-    order: int = Field(2, description="Butterworth order, 1 to 5 (Table 2)")
+    order: Count = Field(2, description="Butterworth order, 1 to 5 (Table 2)")
     cutoff: Positive = Field(1.0, description="cutoff omega_c [rad/s]")
 
     @model_validator(mode="after")
@@ -194,16 +195,21 @@ class SimConfig(Section):
     dt: Positive = Field(0.01, description="step and sample period [s]")
     mode: Literal[MODES] = Field("continuous", description="continuous: RK4 with the law at every stage; sampled: "
                                                            "the law once per dt, held (A12)")
-    substeps: int = Field(1, description="RK4 substeps of the plant per dt in sampled mode")
+    substeps: Count = Field(1, description=f"RK4 substeps of the plant per dt in sampled mode, 1 to {MAX_SUBSTEPS:,}")
     divergence_bound: Positive = Field(1e3, description="a state beyond this ends the run as diverged")
 
     @model_validator(mode="after")
     def _grid(self):
         steps = self.T / self.dt
+        if not steps <= MAX_STEPS:
+            raise ValueError(f"sim.T / sim.dt = {self.T:g} / {self.dt:g} = {steps:.4g} steps: at most {MAX_STEPS:,} "
+                             "(shorten sim.T or lengthen sim.dt)")
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             raise ValueError(f"sim.T = {self.T} is not a multiple of sim.dt = {self.dt}")
-        if self.substeps < 1:
-            raise ValueError(f"sim.substeps = {self.substeps}: must be an integer >= 1")
+        if round(steps) < 1:
+            raise ValueError(f"sim.T = {self.T} is shorter than one step sim.dt = {self.dt}")
+        if not 1 <= self.substeps <= MAX_SUBSTEPS:
+            raise ValueError(f"sim.substeps = {self.substeps}: must be an integer from 1 to {MAX_SUBSTEPS:,}")
         return self
 
     @property
@@ -224,7 +230,7 @@ class Scenario(Section):
 
     name: str = Field("custom", description="the scenario's name")
     description: str = Field("", description="one line about it")
-    seed: int = Field(0, description="seed of every random draw (disturbance, noise), >= 0")
+    seed: Count = Field(0, description="seed of every random draw (disturbance, noise), 0 to 2^63 - 1")
     plant: PlantConfig = Field(default_factory=PlantConfig)
     reference: ReferenceConfig = Field(default_factory=ReferenceConfig)
     fuzzy: FuzzyConfig = Field(default_factory=FuzzyConfig)
@@ -246,8 +252,12 @@ class Scenario(Section):
     @model_validator(mode="after")
     def _resolve_against_plant(self):
         """Checks that need the plant, then fill its defaults in (messages name the key)."""
-        if self.seed < 0:
-            raise ValueError(f"seed = {self.seed}: must be an integer >= 0")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"seed = {self.seed if abs(self.seed) < 10**20 else 'an integer of %d digits' % len(str(self.seed))}: "
+                             "must be an integer from 0 to 2^63 - 1")
+        if len(self.faults) + len(self.sensor_faults) > MAX_FAULTS:
+            raise ValueError(f"{len(self.faults)} faults and {len(self.sensor_faults)} sensor faults: at most "
+                             f"{MAX_FAULTS:,} in all")
         try:
             plant = get_plant(self.plant.name)
         except KeyError:
@@ -256,7 +266,7 @@ class Scenario(Section):
         names = {"t": 0, **{s: 1 + j for j, s in enumerate(plant.state_names)}}
         constants_only = {}
         if self.plant.x0 is None:
-            self.plant.x0 = list(plant.x0)
+            set_resolved(self.plant, "x0", list(plant.x0))
         if len(self.plant.x0) != plant.n_states:
             raise ValueError(f"plant.x0 has {len(self.plant.x0)} entries; {plant.name} has "
                              f"{plant.n_states} states ({', '.join(plant.state_names)})")
@@ -268,7 +278,7 @@ class Scenario(Section):
         for key in ("kind", "amplitude", "frequency", "phase", "offset"):
             _per_item(f"reference.{key}", getattr(self.reference, key), plant.q, "outputs")
         self._check_fuzzy(plant)
-        self.controller = get_controller(self.controller.kind).resolve(self.controller, plant)
+        set_resolved(self, "controller", get_controller(self.controller.kind).resolve(self.controller, plant))
         if self.actuator.limit is not None:
             _per_item("actuator.limit", self.actuator.limit, plant.q, "inputs")
         for key in ("mean", "variance"):
@@ -295,8 +305,18 @@ class Scenario(Section):
             raise ValueError(f"sim.substeps = {self.sim.substeps}: substeps apply to sim.mode = 'sampled' only")
         if self.metrics.fault_time is None:
             starts = [f.start for f in self.faults] + [f.start for f in self.sensor_faults]
-            self.metrics.fault_time = min(starts) if starts else None
+            set_resolved(self.metrics, "fault_time", min(starts) if starts else None)
+        freeze_section(self)
         return self
+
+    def replace(self, overrides: dict) -> "Scenario":
+        """A new scenario: this one with dotted ``overrides`` (as ``load_scenario`` takes them),
+        validated and resolved again."""
+        from .loader import apply_overrides, parse_overrides, scenario_to_dict, validate_scenario
+
+        raw = thaw(scenario_to_dict(self))
+        apply_overrides(raw, parse_overrides(overrides), self.name)
+        return validate_scenario(raw, self.name)
 
     def _check_plant_params(self, plant):
         for key, value in self.plant.params.items():
@@ -311,21 +331,30 @@ class Scenario(Section):
                     real(value)
                 except ValueError as exc:
                     raise ValueError(f"plant.params.{key}: {exc}") from None
-        self.plant.params = {**plant.defaults, **self.plant.params}
+        set_resolved(self.plant, "params", {**plant.defaults, **self.plant.params})
+        plant.check_params(self.plant.params)
 
     def _check_fuzzy(self, plant):
         fz = self.fuzzy
         if fz.states is None:
-            fz.states = list(plant.state_names)
+            set_resolved(fz, "states", list(plant.state_names))
         if not fz.states:
             raise ValueError("fuzzy.states is empty: the fuzzy system needs at least one input")
         for name in fz.states:
             if name not in plant.state_names:
                 raise ValueError(f"fuzzy.states: {name!r} is not a state of {plant.name}; "
                                  f"allowed: {', '.join(plant.state_names)}")
-        fz.centers, fz.widths = _sets("fuzzy.centers", "fuzzy.widths", fz.centers, fz.widths, len(fz.states))
-        (fz.filtered_centers,), (fz.filtered_widths,) = _sets(
+        centers, widths = _sets("fuzzy.centers", "fuzzy.widths", fz.centers, fz.widths, len(fz.states))
+        (filtered_centers,), (filtered_widths,) = _sets(
             "fuzzy.filtered_centers", "fuzzy.filtered_widths", fz.filtered_centers, fz.filtered_widths, 1)
+        for name, value in (("centers", centers), ("widths", widths), ("filtered_centers", filtered_centers),
+                            ("filtered_widths", filtered_widths)):
+            set_resolved(fz, name, value)
+        rules = math.prod(len(c) for c in fz.centers) * (len(fz.filtered_centers) if fz.inputs == "state+filtered" else 1)
+        if rules > MAX_RULES and get_controller(self.controller.kind).uses_fuzzy:
+            raise ValueError(f"fuzzy: {' x '.join(str(len(c)) for c in fz.centers)}"
+                             f"{' x %d' % len(fz.filtered_centers) if fz.inputs == 'state+filtered' else ''} = {rules:,} "
+                             f"rules per subsystem: at most {MAX_RULES:,} (fewer sets per input, or fewer inputs)")
 
     def initial_state(self) -> np.ndarray:
         """``x(0)``, with expression entries (``"pi/6"``) evaluated."""
@@ -337,6 +366,15 @@ class Scenario(Section):
         if limit is None:
             return np.full(q, np.inf)
         return np.asarray(limit if isinstance(limit, list) else [limit] * q, dtype=np.float64)
+
+
+def thaw(value):
+    """Plain lists and dicts of a dumped scenario (to be edited and validated again)."""
+    if isinstance(value, dict):
+        return {k: thaw(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [thaw(v) for v in value]
+    return value
 
 
 @functools.lru_cache(maxsize=1024)

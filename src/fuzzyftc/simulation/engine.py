@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
+import threading
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Literal, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Literal, Sequence
 
 import numpy as np
 
@@ -30,8 +33,8 @@ from ..plants import Plant, PlantArrays, get_plant
 from ..references import pack_references
 from .kernel import kernel_for
 from .result import RunSummary, SimulationResult
-from .structures import (CANCEL, CANCELLED, COMPLETED, DIVERGED, MODES, OUTCOME, PROGRESS, STATUS_SIZE, Logs,
-                         LoopInputs, SimSettings)
+from .structures import (CANCEL, CANCELLED, COMPLETED, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME, MODES,
+                         OUTCOME, PLANT_ERROR, PROGRESS, STATUS_SIZE, Logs, LoopInputs, SimSettings)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenarios.model import Scenario
@@ -174,7 +177,7 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     )
 
 
-OUTCOMES = {COMPLETED: "completed", DIVERGED: "diverged", CANCELLED: "cancelled"}
+OUTCOMES = {COMPLETED: "completed", DIVERGED: "diverged", CANCELLED: "cancelled", PLANT_ERROR: "plant_error"}
 
 
 class RunControl:
@@ -251,9 +254,20 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
     n_valid = int(kernel(plant.compiled_dynamics, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status))
     finals = _final_states(compiled, final_states)
     outcome = OUTCOMES[int(status[OUTCOME])]
+    failure = _plant_error(compiled, status) if outcome == "plant_error" else None
     if log_every:
-        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome)
-    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, finals, outcome)
+        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome,
+                                          failure)
+    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, finals, outcome, failure)
+
+
+def _plant_error(compiled: CompiledScenario, status: np.ndarray) -> str:
+    plant = compiled.plant
+    output = plant.state_names[plant.offsets[int(status[ERROR_OUTPUT])] + plant.orders[int(status[ERROR_OUTPUT])] - 1]
+    return (f"plant {plant.name!r}: its dynamics function failed at t = {status[ERROR_TIME]:.10g} s "
+            f"(RK4 stage {int(status[ERROR_STAGE])}): it left out[{int(status[ERROR_OUTPUT])}] (the rate of "
+            f"{output}) unwritten, because it raised an exception (a compiled callback can only print it, "
+            "as 'Exception ignored' above) or does not write every output")
 
 
 def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, np.ndarray]:
@@ -264,6 +278,101 @@ def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, n
             out[block.name] = values[offset: offset + block.size].copy()
         offset += block.size
     return out
+
+
+def _check_scenario(scenario, where: str) -> None:
+    from ..scenarios import Scenario, ScenarioError
+
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"{where}: expected a Scenario from fuzzyftc.load_scenario, got "
+                            f"{type(scenario).__name__} {scenario!r:.60}")
+
+
+def estimated_bytes(scenario: "Scenario", log_every: int) -> dict[str, int]:
+    """What one run of ``scenario`` will allocate, by part, before anything is allocated.
+
+    ``log_every`` as in :func:`run_compiled` (0: metrics only). The noise arrays are drawn up front
+    (one row per sample), the logs hold one row per logged sample, the fuzzy controllers hold
+    ``theta`` and the four stage bases.
+    """
+    plant = get_plant(scenario.plant.name)
+    controller = get_controller(scenario.controller.kind)
+    n, q = plant.n_states, plant.q
+    samples = scenario.sim.steps + 1
+    rows = (samples - 1) // log_every + 1 if log_every else 0
+    parts = {"trajectory logs": rows * (2 * n + 3 * q + len(controller.signals) * q) * 8}
+    if scenario.disturbance.kind == "gaussian" and np.any(np.asarray(scenario.disturbance.variance) > 0):
+        parts["disturbance draws"] = samples * q * 8
+    if np.any(np.asarray(scenario.measurement_noise.variance) > 0):
+        parts["measurement noise draws"] = samples * n * 8
+    noisy = sum(len(_sensor_faults_of(f, plant)) for f in scenario.sensor_faults if f.kind == "noise")
+    if noisy:
+        parts["sensor noise draws"] = samples * noisy * 8
+    if controller.uses_fuzzy:
+        fz = scenario.fuzzy
+        rules = int(np.prod([len(c) for c in fz.centers])) * (len(fz.filtered_centers) if fz.inputs != "state" else 1)
+        bases = 1 if fz.inputs == "state" else q
+        parts["fuzzy rules"] = (q + 4 * bases + 2) * rules * 8
+    return parts
+
+
+def _sensor_faults_of(cfg, plant) -> range | list:
+    return range(plant.n_states) if cfg.target == "all" else [cfg.target]
+
+
+def check_memory(scenario: "Scenario", log_every: int, runs: int = 1) -> int:
+    """Refuse (:class:`~fuzzyftc.ScenarioError`) a run, or ``runs`` runs kept together, that would
+    allocate more than :func:`fuzzyftc.limits.memory_limit`; returns the estimate in bytes."""
+    from ..limits import memory_limit
+    from ..scenarios import ScenarioError
+
+    parts = estimated_bytes(scenario, log_every)
+    kept = parts.get("trajectory logs", 0) * runs
+    total = sum(parts.values()) - parts.get("trajectory logs", 0) + kept
+    try:
+        limit = memory_limit()
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    if total > limit:
+        gib = 1024**3
+        detail = ", ".join(f"{name} {size / gib:.3g} GiB" for name, size in parts.items() if size)
+        way_out = ("keep metrics only (simulate_batch(..., keep=\"metrics\"), or `fuzzyftc run --no-trajectory`), "
+                   if kept else "")
+        raise ScenarioError(
+            f"{scenario.name}: sim.T / sim.dt = {scenario.sim.steps + 1:,} samples"
+            + (f" x {runs:,} runs" if runs > 1 else "")
+            + f" would allocate about {total / gib:.3g} GiB ({detail}), above the limit of {limit / gib:.3g} GiB "
+            f"(FUZZYFTC_MEMORY_LIMIT); {way_out}shorten sim.T or lengthen sim.dt")
+    return total
+
+
+def _block_interrupts_in_this_thread() -> None:
+    """Let Ctrl-C go to the main thread: a worker thread inside the compiled loop cannot act on it,
+    and a signal that lands there would leave the main thread waiting for the run's end."""
+    if threading.current_thread() is not threading.main_thread() and hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+def _result_interruptibly(future):
+    """``future.result()``, waking every 50 ms so that Ctrl-C is seen promptly."""
+    while True:
+        try:
+            return future.result(timeout=0.05)
+        except FutureTimeout:
+            continue
+
+
+def _wait_interruptibly(thread: threading.Thread, controls) -> None:
+    """Join ``thread`` from the main thread so that Ctrl-C still arrives: on KeyboardInterrupt the
+    runs are cancelled (the loop stops within ``STATUS_EVERY`` samples) and it is raised again."""
+    try:
+        while thread.is_alive():
+            thread.join(0.05)
+    except KeyboardInterrupt:
+        for control in controls:
+            control.cancel()
+        thread.join()
+        raise
 
 
 def simulate(scenario: "Scenario", control: RunControl | None = None) -> SimulationResult:
@@ -281,8 +390,33 @@ def simulate(scenario: "Scenario", control: RunControl | None = None) -> Simulat
     SimulationResult
         Logs at every sample ``t_k = k dt``. If the run diverged it holds the samples up to the
         last finite one, and ``diverged_at`` says when (``result.metrics()`` marks it too).
+
+    Raises
+    ------
+    ScenarioError
+        If ``scenario`` is not a validated Scenario, or the run would allocate more memory than
+        allowed (:func:`check_memory`).
+    KeyboardInterrupt
+        Ctrl-C stops the compiled loop within a fraction of a second.
     """
-    return run_compiled(compile_scenario(scenario), 1, control)
+    _check_scenario(scenario, "simulate")
+    check_memory(scenario, 1)
+    control = control or RunControl()
+    compiled = compile_scenario(scenario)
+    if threading.current_thread() is not threading.main_thread():
+        return run_compiled(compiled, 1, control)
+    results = []
+
+    def work():
+        _block_interrupts_in_this_thread()
+        results.append(run_compiled(compiled, 1, control))
+
+    thread = threading.Thread(target=work, daemon=True)
+    thread.start()
+    _wait_interruptibly(thread, [control])
+    if not results:
+        raise RuntimeError("the run ended without a result (see the error printed above)")
+    return results[0]
 
 
 def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimate: int = 10,
@@ -314,16 +448,40 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
         One result per scenario, in order. Entry ``i`` is bit-identical to
         ``simulate(scenarios[i])`` (decimated: at the samples kept; metrics: the same metrics).
     """
+    from ..scenarios import ScenarioError
+
     if keep not in ("full", "decimated", "metrics"):
-        raise ValueError(f"keep = {keep!r}: allowed: 'full', 'decimated', 'metrics'")
+        raise ScenarioError(f"keep = {keep!r}: allowed: 'full', 'decimated', 'metrics'")
     if keep == "decimated" and (isinstance(decimate, bool) or not isinstance(decimate, int) or decimate < 1):
-        raise ValueError(f"decimate = {decimate!r}: must be an integer >= 1")
+        raise ScenarioError(f"decimate = {decimate!r}: must be an integer >= 1")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ScenarioError(f"workers = {workers!r}: must be an integer >= 1, or None for one per CPU")
+    if not (progress is None or isinstance(progress, bool) or callable(progress)):
+        raise ScenarioError(f"progress = {progress!r}: must be True, False or a callable")
+    if isinstance(scenarios, (str, bytes)) or not isinstance(scenarios, Iterable):
+        raise ScenarioError(f"scenarios: expected a sequence of Scenario, got {type(scenarios).__name__}")
     log_every = {"full": 1, "decimated": decimate, "metrics": 0}[keep]
     scenarios = list(scenarios)
+    for i, scenario in enumerate(scenarios):
+        _check_scenario(scenario, f"simulate_batch: scenarios[{i}]")
+    # every kept trajectory is held at once; other arrays only while a run runs
+    if scenarios:
+        largest = max(scenarios, key=lambda sc: sc.sim.steps)
+        check_memory(largest, log_every, len(scenarios) if log_every else 1)
     workers = max(1, min(workers or os.cpu_count() or 1, len(scenarios) or 1))
+    controls: set[RunControl] = set()
+    stop = threading.Event()
 
     def one(scenario):
-        return run_compiled(compile_scenario(scenario), log_every)
+        _block_interrupts_in_this_thread()
+        if stop.is_set():
+            return None
+        control = RunControl()
+        controls.add(control)
+        try:
+            return run_compiled(compile_scenario(scenario), log_every, control)
+        finally:
+            controls.discard(control)
 
     bar = None
     advance = progress if callable(progress) else None
@@ -334,14 +492,21 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
         task = bar.add_task(f"{len(scenarios)} runs on {workers} threads", total=len(scenarios))
         bar.start()
         advance = lambda n: bar.advance(task, n)  # noqa: E731
+    pool = ThreadPoolExecutor(max_workers=workers)
     try:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = []
-            for result in pool.map(one, scenarios):
-                results.append(result)
-                if advance is not None:
-                    advance(1)
+        results = []
+        for future in [pool.submit(one, scenario) for scenario in scenarios]:
+            results.append(_result_interruptibly(future))
+            if advance is not None:
+                advance(1)
+    except KeyboardInterrupt:
+        stop.set()  # Ctrl-C: the running loops stop within STATUS_EVERY samples, the rest never start
+        for control in list(controls):
+            control.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
     finally:
+        pool.shutdown(wait=True)
         if bar is not None:
             bar.stop()
     return results

@@ -62,7 +62,8 @@ from ..plants.base import PlantData
 from ..references import reference_derivatives
 from .cache import refresh
 from .numba_internals import unmanaged
-from .structures import CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, OUTCOME, PROGRESS, STATUS_EVERY, Work
+from .structures import (CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME,
+                         OUTCOME, PLANT_ERROR, PROGRESS, STATUS_EVERY, UNWRITTEN_BITS, Work)
 
 # Reassociation lets LLVM vectorise the reductions (w^T theta) and contract a*b + c into FMAs;
 # no-NaN/no-inf assumptions are deliberately left out, so divergence checks stay exact.
@@ -165,11 +166,23 @@ def _apply_actuator_faults(t, t_step, Zs, n, u, faults, programs, actuator_latch
 
 @numba.njit(cache=True, inline="always")
 def _plant_and_filter(t, k, stage, Zs, n, plant, ua, us, disturbance, filter_offset, filter_den, x_buffer,
-                      f_buffer, dZ):
-    """Rates of the plant (1) with input ``ua`` and of the Butterworth filter (Fig. 1) fed ``us``."""
+                      f_buffer, f_bits, dZ, status):
+    """Rates of the plant (1) with input ``ua`` and of the Butterworth filter (Fig. 1) fed ``us``.
+
+    Returns False, with the place written into ``status``, if the plant's function left an output
+    unwritten (``f_bits`` is ``f_buffer`` seen as integers)."""
     for j in range(n):
         x_buffer[j] = Zs[j]
+    for i in range(f_buffer.shape[0]):
+        f_bits[i] = UNWRITTEN_BITS
     plant.dynamics(t, x_buffer, ua, plant.params, f_buffer)
+    for i in range(f_buffer.shape[0]):
+        if f_bits[i] == UNWRITTEN_BITS:
+            status[OUTCOME] = PLANT_ERROR
+            status[ERROR_TIME] = t
+            status[ERROR_STAGE] = stage
+            status[ERROR_OUTPUT] = i
+            return False
     orders, offsets = plant.orders, plant.offsets
     q = orders.shape[0]
     row = min(k, disturbance.shape[0] - 1)
@@ -187,6 +200,7 @@ def _plant_and_filter(t, k, stage, Zs, n, plant, ua, us, disturbance, filter_off
         for j in range(nf - 1):
             dZ[stage, base + j] = Zs[base + j + 1]
         dZ[stage, base + nf - 1] = acc
+    return True
 
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
@@ -278,6 +292,7 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
     # sampled mode integrates plant and filter by RK4, the controller's states by Euler
     n_rk = size if mode == CONTINUOUS else controller_offset
     states_of_Z, states_of_Zs = Z[controller_offset:], Zs[controller_offset:]
+    f_bits = work.f_buffer.view(np.int64)
     rk4_weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
     euler_weights = (dt, 0.0, 0.0, 0.0)
 
@@ -308,8 +323,9 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
             _limit(u, loop.limit, us)
             _apply_actuator_faults(ts, t, Zc, n, us, loop.actuator, loop.programs, work.actuator_latch, latch,
                                    work.variables, work.stack, work.rho, work.ubar, ua)
-            _plant_and_filter(ts, k, stage, Zc, n, plant, ua, us, loop.disturbance, filter_offset, loop.filter_den,
-                              work.x_buffer, work.f_buffer, dZ)
+            if not _plant_and_filter(ts, k, stage, Zc, n, plant, ua, us, loop.disturbance, filter_offset,
+                                     loop.filter_den, work.x_buffer, work.f_buffer, f_bits, dZ, status):
+                return k
             if stage == 0:  # the sample: check, measure, log
                 for i in range(q):
                     if not (math.isfinite(u[i]) and math.isfinite(ua[i])):
@@ -350,8 +366,9 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
                     _rk4_stage_state(Z, dZ, stage, h, n_rk, Zs)
                     _apply_actuator_faults(ts, t, Zs, n, us, loop.actuator, loop.programs, work.actuator_latch,
                                            False, work.variables, work.stack, work.rho, work.ubar, ua)
-                    _plant_and_filter(ts, k, stage, Zs, n, plant, ua, us, loop.disturbance, filter_offset,
-                                      loop.filter_den, work.x_buffer, work.f_buffer, dZ)
+                    if not _plant_and_filter(ts, k, stage, Zs, n, plant, ua, us, loop.disturbance, filter_offset,
+                                             loop.filter_den, work.x_buffer, work.f_buffer, f_bits, dZ, status):
+                        return k
                 _rk4_update(Z, dZ, h_sub, n_rk)
 
         # divergence: the controller's states enter u, which is checked at every sample

@@ -46,7 +46,10 @@ class SimulationResult:
     diverged_at : float or None
         Time of divergence (a non-finite value or a state beyond ``sim.divergence_bound``).
     outcome : str
-        ``"completed"``, ``"diverged"`` or ``"cancelled"`` (:class:`~fuzzyftc.simulation.engine.RunControl`).
+        ``"completed"``, ``"diverged"``, ``"cancelled"`` (:class:`~fuzzyftc.simulation.engine.RunControl`)
+        or ``"plant_error"`` (the plant's function failed; ``failure`` says where).
+    failure : str or None
+        What went wrong, for a plant error.
     log_every : int
         1 for every sample; ``d`` for a trajectory decimated by ``d`` (metrics use every sample).
     """
@@ -69,10 +72,11 @@ class SimulationResult:
     accumulators: tuple = field(default=(), repr=False)
     final_states: dict = field(default_factory=dict, repr=False)
     outcome: str = "completed"
+    failure: str | None = None
 
     @classmethod
     def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs,
-                  final_states=None, outcome: str = "completed") -> "SimulationResult":
+                  final_states=None, outcome: str = "completed", failure: str | None = None) -> "SimulationResult":
         dt = compiled.scenario.sim.dt
         rows = (n_valid - 1) // log_every + 1 if n_valid else 0
         t = (np.arange(rows) * log_every) * dt  # t_k = k dt, as the kernel computes it
@@ -86,7 +90,7 @@ class SimulationResult:
             yd=reference_values(compiled.reference, t), disturbance=disturbance,
             reference_signals=compiled.reference, diverged_at=_diverged_at(compiled, n_valid, outcome),
             log_every=log_every, samples=n_valid, accumulators=(outputs, inputs),
-            final_states=final_states or {}, outcome=outcome, **data,
+            final_states=final_states or {}, outcome=outcome, failure=failure, **data,
         )
 
     def __getattr__(self, name: str):
@@ -138,7 +142,7 @@ class SimulationResult:
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""
         return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at,
-                            self.final_states)
+                            self.final_states, self.outcome, self.failure)
 
     def plot(self, path=None, **kwargs):
         """The eight panels of the paper's Figs. 3-5 (see :func:`fuzzyftc.plotting.plot_result`)."""
@@ -162,12 +166,13 @@ class RunSummary:
     accumulators: tuple = field(repr=False, default=())
     final_states: dict = field(repr=False, default_factory=dict)
     outcome: str = "completed"
+    failure: str | None = None
 
     @classmethod
     def from_accumulators(cls, compiled, n_valid: int, outputs, inputs, final_states=None,
-                          outcome: str = "completed") -> "RunSummary":
+                          outcome: str = "completed", failure: str | None = None) -> "RunSummary":
         return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid, outcome), n_valid,
-                   (outputs, inputs), final_states or {}, outcome)
+                   (outputs, inputs), final_states or {}, outcome, failure)
 
     @property
     def diverged(self) -> bool:
@@ -176,18 +181,19 @@ class RunSummary:
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
         return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at,
-                            self.final_states)
+                            self.final_states, self.outcome, self.failure)
 
 
 def metrics_frame(results) -> "pd.DataFrame":
-    """One row per run: the scenario name, ``bounded``, ``diverged_at`` and every metric as
-    ``<output or input>.<metric>`` (e.g. ``y1.rmse``, ``u2.chattering``)."""
+    """One row per run: the scenario name, ``outcome``, ``bounded``, ``diverged_at``, ``failure`` and
+    every metric as ``<output or input>.<metric>`` (e.g. ``y1.rmse``, ``u2.chattering``)."""
     import pandas as pd
 
     rows = []
     for result in results:
         m = result.metrics()
-        row = {"scenario": m["scenario"], "bounded": m["bounded"], "diverged_at": m["diverged_at"]}
+        row = {"scenario": m["scenario"], "outcome": m["outcome"], "bounded": m["bounded"],
+               "diverged_at": m["diverged_at"], "failure": m["failure"]}
         for group in ("outputs", "inputs"):
             for name, values in m[group].items():
                 row.update({f"{name}.{key}": value for key, value in values.items()})

@@ -20,11 +20,16 @@ from ..faults.sensor import SensorFaults
 MODES = ("continuous", "sampled")
 CONTINUOUS, SAMPLED = range(2)
 
-#: entries of the status array shared with the caller while the loop runs
-PROGRESS, CANCEL, OUTCOME = range(3)
-STATUS_SIZE = 3
+#: entries of the status array shared with the caller while the loop runs; the ERROR_ entries
+#: say where a plant error happened (time, RK4 stage, which output was left unwritten)
+PROGRESS, CANCEL, OUTCOME, ERROR_TIME, ERROR_STAGE, ERROR_OUTPUT = range(6)
+STATUS_SIZE = 6
 #: outcomes of a run
-COMPLETED, DIVERGED, CANCELLED = range(3)
+COMPLETED, DIVERGED, CANCELLED, PLANT_ERROR = range(4)
+#: what the loop writes into the plant's outputs before each call: a NaN whose payload no
+#: arithmetic produces, so that an output still holding it afterwards was never written (the
+#: plant's function raised, which a compiled callback can only print, or skips an output)
+UNWRITTEN_BITS = 0x7FF4DEADBEEF0000
 #: samples between two looks at the status array
 STATUS_EVERY = 64
 

@@ -1,0 +1,35 @@
+"""Caps on the work and memory one scenario may ask for, each refused with a message naming the key.
+
+They are far beyond what the paper or a study needs (the paper's runs are 2,001 samples of 625
+rules) and well below what would exhaust the machine or hang the command line. The memory a run
+will allocate is estimated before it allocates anything (:func:`fuzzyftc.simulation.engine.
+estimated_bytes`); ``FUZZYFTC_MEMORY_LIMIT`` (bytes, or with a k/M/G suffix) moves that limit.
+"""
+
+from __future__ import annotations
+
+import os
+
+MAX_STEPS = 100_000_000  # samples of one run: about five minutes of the paper's loop
+MAX_SUBSTEPS = 10_000  # RK4 substeps of the plant per sample in sampled mode
+MAX_RULES = 1_000_000  # fuzzy rules of one subsystem (the product of the sets per input)
+MAX_EXPRESSION_LENGTH = 10_000  # characters of one fault expression
+MAX_FAULTS = 1_000  # actuator and sensor faults of one scenario
+MAX_SEED = 2**63 - 1  # seeds fit a signed 64-bit column (campaign tables)
+DEFAULT_MEMORY_FRACTION = 0.5  # of the machine's memory, for one run's arrays
+
+
+def memory_limit() -> int:
+    """Bytes one run may allocate: ``FUZZYFTC_MEMORY_LIMIT`` or half the machine's memory."""
+    text = os.environ.get("FUZZYFTC_MEMORY_LIMIT", "").strip()
+    if text:
+        scale = {"k": 1024, "m": 1024**2, "g": 1024**3, "t": 1024**4}.get(text[-1].lower(), 1)
+        try:
+            return int(float(text[:-1] if scale > 1 else text) * scale)
+        except ValueError:
+            raise ValueError(f"FUZZYFTC_MEMORY_LIMIT = {text!r}: expected bytes, e.g. 4000000000 or 4G") from None
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 8 * 1024**3
+    return int(DEFAULT_MEMORY_FRACTION * total)
