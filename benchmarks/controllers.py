@@ -15,7 +15,6 @@ Prints a table and writes benchmarks/results/controllers.json:
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import tarfile
@@ -24,7 +23,6 @@ import time
 from io import BytesIO
 from pathlib import Path
 
-import numpy as np
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
