@@ -56,6 +56,7 @@ import numba
 from ..controllers.base import controller_advance, controller_log, controller_output
 from ..faults.expressions import evaluate_program
 from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
+from ..filters.butterworth import filter_rates
 from ..metrics import accumulate
 from ..references import reference_derivatives
 from .cache import refresh
@@ -176,15 +177,7 @@ def _plant_and_filter(t, k, stage, Zs, n, plant, ua, us, disturbance, filter_off
         for j in range(orders[i] - 1):
             dZ[stage, off + j] = Zs[off + j + 1]  # integrator chain of (1)
         dZ[stage, off + orders[i] - 1] = f_buffer[i] + disturbance[row, i]  # y_i^(n) = f_i(x, u_i) + d_i(t)
-    nf = filter_den.shape[0]
-    for i in range(q):  # u_fi = H_L(s) u_i in companion form
-        base = filter_offset + i * nf
-        acc = filter_den[0] * us[i]
-        for j in range(nf):
-            acc -= filter_den[j] * Zs[base + j]
-        for j in range(nf - 1):
-            dZ[stage, base + j] = Zs[base + j + 1]
-        dZ[stage, base + nf - 1] = acc
+    filter_rates(stage, Zs, us, filter_offset, filter_den, dZ)
 
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
