@@ -173,6 +173,11 @@ def show(
     sys.stdout.write(dump_scenario(sc))
 
 
+from .export.command import export_c  # noqa: E402  (the controller as C: fuzzyftc.export)
+
+app.command("export-c")(export_c)
+
+
 def main():
     app()
 

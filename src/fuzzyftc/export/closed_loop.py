@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import hashlib
 import shutil
 import subprocess
 from pathlib import Path
@@ -130,7 +131,9 @@ def build_library(generated: CController, folder: Path, compiler: str | None = N
     shim.write_text(f'#include "{generated.header_name}"\n'
                     f"unsigned long {p}_check_state_size(void) {{ return sizeof({p}_state); }}\n"
                     f"const void *{p}_check_params(void) {{ return &{p}_default_params; }}\n")
-    library = folder / f"lib{p}_controller.so"
+    # named by its content: a process that loaded one library cannot load another from the same path
+    digest = hashlib.sha256((generated.header + generated.source).encode()).hexdigest()[:12]
+    library = folder / f"lib{p}_controller_{digest}.so"
     return compile_c([folder / generated.source_name, shim], library, ["-std=c99", "-O2", "-shared", "-fPIC"],
                      compiler)
 
