@@ -550,7 +550,6 @@ class FunctionTranslator:
         self.bindings: dict = {}  # name -> Val known at translation time
         self.loop_nonneg: dict = {}
         self.local_nonneg: dict = {}
-        self.top_level_single: set = set()
         self.spec.params = []
         self.spec.written, self.spec.accessed = set(), set()
         self.spec.calls = set()
@@ -708,8 +707,6 @@ class FunctionTranslator:
             if known is not None and known != t:
                 self.fail(node, f"{name!r} is assigned arrays of different shapes or origins")
             self.local_types[cname] = t
-            if top and single:
-                self.top_level_single.add(cname)
             return [SetLocal(cname, value_pointer(value))]
         if value.type not in SCALARS:
             self.fail(node, f"{name!r} is assigned {_describe(value)}")
@@ -722,8 +719,6 @@ class FunctionTranslator:
             self.local_types[cname] = unify(known, value.type)
             self.widened = True
         self.local_nonneg[cname] = single and value.nonneg
-        if top and single:
-            self.top_level_single.add(cname)
         return [SetLocal(cname, value)]
 
     def aug_assign(self, node: ast.AugAssign) -> list:
@@ -1015,8 +1010,8 @@ class FunctionTranslator:
                 idx = literal(idx.const + t.shape[d])  # Python's wraparound of a constant index
             if idx.is_const and not 0 <= idx.const < t.shape[d]:
                 self.fail(node, f"index {idx.const} is out of range for dimension {d} of size {t.shape[d]}")
-            offset = self.binop(ast.Add, offset, self.binop(ast.Mult, idx, literal(strides[d]), inode, index=True),
-                                inode, index=True)
+            offset = self.binop(ast.Add, offset, self.binop(ast.Mult, idx, literal(strides[d]), inode),
+                                inode)
         rest = t.shape[len(index_nodes):]
         if rest:  # a view
             return Val(base.code, ArrayType(t.dtype, rest, t.root), names=base.names | offset.names,
@@ -1027,7 +1022,7 @@ class FunctionTranslator:
         code = f"{paren(Val(base.code, prec=_pointer_prec(base.code)), PRIMARY)}[{offset.code}]"
         return Val(code, t.dtype, names=base.names | offset.names, pure=offset.pure)
 
-    def binop(self, op, a: Val, b: Val, node, index=False) -> Val:
+    def binop(self, op, a: Val, b: Val, node) -> Val:
         names = a.names | b.names
         pure = a.pure and b.pure
         if op is ast.Pow:
@@ -1045,15 +1040,19 @@ class FunctionTranslator:
                 return literal(float(value) if t == FLOAT else int(value))
             except ZeroDivisionError:
                 pass
-        if index:  # index arithmetic: drop zeros and ones
+        if t == INT:  # integer identities (exact): x + 0, 0 + x, x * 1, 1 * x, x * 0 of a pure x
             if op is ast.Add and a.is_const and a.const == 0:
                 return b
             if op is ast.Add and b.is_const and b.const == 0:
                 return a
-            if op is ast.Mult and (a.is_const and a.const == 0 or b.is_const and b.const == 0):
+            if op is ast.Sub and b.is_const and b.const == 0:
+                return a
+            if op is ast.Mult and (a.is_const and a.const == 0 or b.is_const and b.const == 0) and pure:
                 return literal(0)
             if op is ast.Mult and b.is_const and b.const == 1:
                 return a
+            if op is ast.Mult and a.is_const and a.const == 1:
+                return b
         if t == FLOAT and op in (ast.FloorDiv, ast.Mod):
             self.fail(node, "// and % of floats cannot be translated")
         nonneg = a.nonneg and b.nonneg and op in (ast.Add, ast.Mult, ast.FloorDiv, ast.Mod)
@@ -1178,8 +1177,10 @@ class FunctionTranslator:
         materialized = []
         for k, a in enumerate(args):
             if a.elements:  # a runtime tuple argument: a local C array
-                self.counter += 1
-                name = f"tuple{self.counter}"
+                params = ref.function.__code__.co_varnames[:ref.function.__code__.co_argcount]
+                name = c_name(params[k]) if k < len(params) else "values"
+                while name in self.local_arrays or name in self.local_types or name in self.param_index:
+                    name += "_"
                 dtype = FLOAT if any(e.type == FLOAT for e in a.elements) else INT
                 t = ArrayType(dtype, (len(a.elements),), ("local", name))
                 self.local_arrays[name] = t
@@ -1188,7 +1189,6 @@ class FunctionTranslator:
         if materialized:
             self.pending.extend(materialized)
         spec = self.program.specialize(ref.function, ref.label, args, self.where(node))
-        self.spec.calls.add(spec.cname)
         if not spec.pure:
             self.spec.pure = False
         call_args, names = [], set()
@@ -1212,6 +1212,7 @@ class FunctionTranslator:
             elif not a.pure:
                 self.fail(node, f"an argument with side effects for the unused parameter {cname!r}")
         code = f"{spec.cname}({', '.join(call_args)})"
+        names.add(spec.cname)  # so that a call removed as dead code leaves its function out
         return Val(code, spec.return_type, names=frozenset(names), pure=spec.pure and all(a.pure for a in args))
 
     def builtin(self, name: str, node: ast.Call) -> Val:
@@ -1314,10 +1315,10 @@ class FunctionTranslator:
         names = statement_names(body)
         spec.used = [i for i, (c, _, _) in enumerate(spec.params) if c in names]
         spec.uses_P, spec.uses_S = "P" in names, "S" in names
-        declared = set()
+        spec.calls = {name for name in names if name in self.program.names}
         decls = []
-        assigned_locals = assigned_names(body)
-        for cname in sorted(assigned_locals):
+        at_site = _declared_at_first_assignment(body)
+        for cname in sorted(assigned_names(body)):
             if cname in self.param_index:
                 continue
             t = self.local_types.get(cname)
@@ -1326,10 +1327,9 @@ class FunctionTranslator:
                 decls.append((cname, f"{C_SCALAR[a.dtype]} {cname}[{a.shape[0]}];", False))
             elif isinstance(t, ArrayType):
                 const = "" if self.root_mutable(t.root) else "const "
-                decls.append((cname, f"{const}{C_SCALAR[t.dtype]} *{cname}", cname in self.top_level_single))
+                decls.append((cname, f"{const}{C_SCALAR[t.dtype]} *{cname}", cname in at_site))
             elif t in SCALARS:
-                decls.append((cname, f"{C_SCALAR[t]} {cname}", cname in self.top_level_single))
-            declared.add(cname)
+                decls.append((cname, f"{C_SCALAR[t]} {cname}", cname in at_site))
         spec.declarations = decls
         spec.body = body
         spec.param_decls = []
@@ -1348,6 +1348,17 @@ class FunctionTranslator:
         if root[0] == "field":
             return root in self.program.mutable
         return False
+
+
+def _declared_at_first_assignment(body) -> set:
+    """Locals whose first mention is a plain assignment at the top level of the body: C declares
+    them there (``double s = 0.0;``); the others are declared, initialised, at the top."""
+    seen, out = set(), set()
+    for s in body:
+        if isinstance(s, SetLocal) and s.op == "=" and s.name not in seen and not (s.value.names & {s.name}):
+            out.add(s.name)
+        seen |= statement_names([s]) | assigned_names([s])
+    return out
 
 
 def _pointer_prec(code: str) -> int:
