@@ -261,7 +261,7 @@ def _initializer(tree: dict, depth: int) -> str:
 def _describe_configuration(scenario, controller) -> list[str]:
     config = scenario.controller
     lines = []
-    for name in config.model_fields:
+    for name in type(config).model_fields:
         value = getattr(config, name)
         lines.append(f"{name} = {value!r}")
     return lines

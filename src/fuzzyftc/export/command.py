@@ -42,12 +42,11 @@ def export_c(
     ram = g.ram()
     mode = "" if sc.sim.mode == "sampled" else " (the scenario says sim.mode = 'continuous'; the C is its sampled mode)"
     console.print(f"{g.kind} controller of {sc.name} as C99{mode}: {files.header.name}, {files.source.name}, "
-                  f"{files.replay.name}, {files.trajectory.name} ({files.samples} samples) in {out}/", highlight=False)
+                  f"{files.replay.name}, {files.trajectory.name} ({files.samples} samples) in {out}/", highlight=False, soft_wrap=True)
     console.print(f"  state {ram['state']} bytes, parameters {ram['params']} bytes; step every dt = {g.dt:g} s"
                   + ("; integrates the Butterworth filter (the law reads u_f)" if g.filtered else ""),
-                  highlight=False)
-    console.print(f"  build and replay:  cd {out} && {files.compile_command} && {files.run_command}", highlight=False,
-                  soft_wrap=True)
+                  highlight=False, soft_wrap=True)
+    console.print(f"  build and replay:  cd {out} && {files.compile_command} && {files.run_command}", highlight=False, soft_wrap=True)
     if check:
         _check(sc, files, prefix, compiler, _fail, console)
 
@@ -64,7 +63,7 @@ def _check(sc, files, prefix, compiler, fail, console):
         fail(str(exc), EXIT_CHECK_FAILED)
     done = subprocess.run([str(program), str(files.trajectory)], capture_output=True, text=True, cwd=folder)
     console.print(f"  replay: {done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr.strip()}",
-                  highlight=False)
+                  highlight=False, soft_wrap=True)
     with tempfile.TemporaryDirectory() as work:
         result = closed_loop_check(sc, Path(work), prefix, compiler)
         worst = result.max_difference
@@ -72,7 +71,7 @@ def _check(sc, files, prefix, compiler, fail, console):
                       f"{result.max_state_difference:.3g}, max |u_C - u| = {result.max_command_difference:.3g}, "
                       f"max |u^f_C - u^f| = {result.max_applied_difference:.3g} (tolerance "
                       f"{CLOSED_LOOP_TOLERANCE:g}): {'PASS' if worst <= CLOSED_LOOP_TOLERANCE else 'FAIL'}",
-                      highlight=False)
+                      highlight=False, soft_wrap=True)
     if done.returncode != 0 or not worst <= CLOSED_LOOP_TOLERANCE:
         fail(f"{sc.name}: the C controller does not reproduce the simulation (see above)", EXIT_CHECK_FAILED)
 

@@ -174,9 +174,9 @@ def object_size(source: Path, folder: Path, compiler: str | None = None, flags=N
     return {"text": text, "data": data, "bss": bss}
 
 
-def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None, timing: bool = True,
-            repeats: int = 20) -> Footprint:
-    """The footprint of ``scenario``'s exported step (writes into ``folder``)."""
+def operation_counts(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None):
+    """Operations per step of the instrumented build replaying the recorded trajectory ->
+    ``(mean per step, largest in one step, samples)``, dicts keyed by :data:`COUNTED`."""
     folder = Path(folder)
     files = export_c(scenario, folder / "plain", prefix)
     counted = generate(scenario, prefix, count=True)
@@ -184,16 +184,25 @@ def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = N
     count_folder.mkdir(parents=True, exist_ok=True)
     (count_folder / counted.header_name).write_text(counted.header)
     (count_folder / counted.source_name).write_text(counted.source)
-    flags = COMPILE_FLAGS.split()
     (count_folder / "count.c").write_text(_harness(prefix, True))
     counter = compile_c([count_folder / counted.source_name, count_folder / "count.c"], count_folder / "count",
-                        flags, compiler)
+                        COMPILE_FLAGS.split(), compiler)
     counts = _run(counter, files.trajectory)
-    ns = None
-    if timing:
-        (files.folder / "timing.c").write_text(_harness(prefix, False))
-        timer = compile_c([files.source, files.folder / "timing.c"], files.folder / "timing", flags, compiler)
-        ns = _run(timer, files.trajectory, repeats)["ns_per_step"][0]
+    return ({name: counts[name][0] for name in COUNTED}, {name: int(counts[name][1]) for name in COUNTED},
+            files.samples)
+
+
+def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None, timing: bool = True,
+            repeats: int = 20) -> Footprint:
+    """The footprint of ``scenario``'s exported step (writes into ``folder``)."""
+    folder = Path(folder)
+    mean, largest_counts, samples = operation_counts(scenario, folder, prefix, compiler)
+    files = export_c(scenario, folder / "plain", prefix)
+    (files.folder / "timing.c").write_text(_harness(prefix, False))
+    timer = compile_c([files.source, files.folder / "timing.c"], files.folder / "timing", COMPILE_FLAGS.split(),
+                      compiler)
+    timed = _run(timer, files.trajectory, repeats if timing else 1)
+    ns = timed["ns_per_step"][0] if timing else None
     arm = None
     if shutil.which("arm-none-eabi-gcc"):
         try:
@@ -209,13 +218,11 @@ def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = N
             rules *= len(centers)
         if fuzzy.inputs != "state":
             rules *= len(fuzzy.filtered_centers)
-    ram, ram32 = g.ram(8), g.ram(4)
+    ram32 = g.ram(4)
     largest = sorted(((".".join(m.path), m.bytes()) for m in g.state), key=lambda item: -item[1])[:4]
     return Footprint(
-        scenario=g.scenario.name, kind=g.kind, rules=rules, state_bytes=int(counts["sizeof_state"][0]),
-        params_bytes=int(counts["sizeof_params"][0]), state_bytes_32=ram32["state"], params_bytes_32=ram32["params"],
+        scenario=g.scenario.name, kind=g.kind, rules=rules, state_bytes=int(timed["sizeof_state"][0]),
+        params_bytes=int(timed["sizeof_params"][0]), state_bytes_32=ram32["state"], params_bytes_32=ram32["params"],
         object_size=object_size(files.source, files.folder, compiler), arm_object_size=arm,
-        operations={name: counts[name][0] for name in COUNTED}, operations_max={name: int(counts[name][1])
-                                                                                for name in COUNTED},
-        ns_per_step=ns, samples=files.samples, largest_members=largest,
+        operations=mean, operations_max=largest_counts, ns_per_step=ns, samples=samples, largest_members=largest,
     )

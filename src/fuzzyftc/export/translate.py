@@ -34,6 +34,7 @@ and ``+ - * /`` of doubles, which Python rounds exactly as C does), never a ``ma
 from __future__ import annotations
 
 import ast
+import builtins
 import inspect
 import math
 import textwrap
@@ -282,6 +283,7 @@ MATH_FUNCTIONS = {  # math.<name>: (C function, arity, result type)
     "isfinite": ("isfinite", 1, BOOL), "isnan": ("isnan", 1, BOOL), "isinf": ("isinf", 1, BOOL),
 }
 MATH_CONSTANTS = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
+BUILTINS = ("range", "abs", "min", "max", "float", "int", "bool", "len")
 NUMBA_CASTS = {"int64": INT, "int32": INT, "intp": INT, "uint64": INT, "uint32": INT, "uintp": INT,
                "float64": FLOAT}
 # operations the instrumented build counts (docs/export_c.md)
@@ -902,8 +904,10 @@ class FunctionTranslator:
             obj = self.program.overrides[name]
         elif name in self.globals:
             obj = self.globals[name]
-        elif name in ("range", "abs", "min", "max", "float", "int", "len", "bool"):
+        elif name in BUILTINS:
             return Val(type=Builtin(name))
+        elif hasattr(builtins, name):
+            self.fail(node, f"the builtin {name} cannot be translated (allowed: {', '.join(BUILTINS)})")
         else:
             self.fail(node, f"unknown name {name!r}")
         return self.object_value(obj, name, node)
@@ -916,7 +920,7 @@ class FunctionTranslator:
                 return Val(type=Module("math"))
             if obj.__name__ == "numba":
                 return Val(type=Module("numba"))
-            self.fail(node, f"the module {obj.__name__}")
+            self.fail(node, f"{name!r} is a module: the module {obj.__name__} cannot be translated")
         if getattr(obj, "__self__", None) is math and getattr(obj, "__name__", "") in MATH_FUNCTIONS:
             return Val(type=Builtin("math." + obj.__name__))  # from math import exp
         if isinstance(obj, tuple) and obj and all(isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -1627,3 +1631,30 @@ def _emit_if(s: If, depth, inline_decl, decl_of, first) -> list:
         out += _emit_block(orelse, depth + 1, inline_decl, decl_of)
     out.append(f"{pad}}}")
     return out
+
+
+def c_function(function, arg_types: list[str], name: str, prefix: str = "fz") -> str:
+    """A self-contained C99 file defining ``name``: ``function`` translated for scalar arguments of
+    ``arg_types`` (``"float"``, ``"int"``, ``"bool"``), with external linkage, and everything it
+    calls. For functions that take numbers and return one (or nothing); the laws themselves are
+    exported with their data by :mod:`fuzzyftc.export.c_code`."""
+    program = Program(prefix, set())
+    params = inspect.signature(function).parameters
+    args = [Val(c_name(p), t, names=frozenset({c_name(p)})) for p, t in zip(params, arg_types)]
+    entry = program.specialize(function, label_of(function), args, function.__qualname__, entry_name=name)
+    if entry.uses_P or entry.uses_S:
+        raise TranslationError(f"{function.__qualname__}: reads data structures; export it with its scenario")
+    rtype = C_SCALAR[entry.return_type] if entry.return_type else "void"
+    declared = [f"{C_SCALAR[t]} {c}" for k, (c, t, _) in enumerate(entry.params)]
+    unused = [entry.params[k][0] for k in range(len(entry.params)) if k not in entry.used]
+    helpers = helper_sources(prefix)
+    parts = ["#include <math.h>", ""] + [helpers[h] + "\n" for h in sorted(program.helpers)]
+    for cname, (dtype, values) in sorted(program.tables.items()):
+        items = ", ".join(float_literal(float(v)) if dtype == FLOAT else str(int(v)) for v in values)
+        parts.append(f"static const {C_SCALAR[dtype]} {cname}[{len(values)}] = {{{items}}};\n")
+    for spec in program.reachable(entry):
+        if spec is not entry:
+            parts.append(emit_function(spec, prefix) + "\n")
+    parts.append(emit_function(entry, prefix, signature=f"{rtype} {name}({', '.join(declared) or 'void'})",
+                               void_params=unused))
+    return "\n".join(parts) + "\n"
