@@ -3,7 +3,8 @@
 - **Memory**: ``sizeof`` of the state and parameter structs, as compiled here (LP64), and the
   same members with a 4-byte ``long`` (a 32-bit microcontroller).
 - **Object code**: ``size`` of ``<prefix>_controller.c`` compiled with ``-O2`` for this machine,
-  and for a Cortex-M7 with ``arm-none-eabi-gcc`` when that cross compiler is installed.
+  and, when ``arm-none-eabi-gcc`` and newlib are installed, for a Cortex-M7, alone and linked into
+  the smallest program that runs it (with newlib's ``libm``).
 - **Operations per step**: counted, not estimated: the instrumented build
   (:func:`fuzzyftc.export.c_code.generate` with ``count=True``) increments a counter at every
   floating-point ``+ - * /``, comparison and ``math`` call of the translated law, and a harness
@@ -54,6 +55,7 @@ class Footprint:
     params_bytes_32: int
     object_size: dict  # text, data, bss of the -O2 object here
     arm_object_size: dict | None  # the same for a Cortex-M7, if arm-none-eabi-gcc is installed
+    arm_image_size: dict | None  # a whole Cortex-M7 program: the step, a loop calling it, newlib's libm
     operations: dict  # name -> mean count per step
     operations_max: dict  # name -> largest count in one step
     ns_per_step: float | None
@@ -154,6 +156,49 @@ int main(int argc, char **argv)
 """
 
 
+def _firmware(prefix: str) -> str:
+    """The smallest program that runs the step forever on a microcontroller (for its linked size)."""
+    P = prefix.upper()
+    return f"""#include "{prefix}_controller.h"
+
+static {prefix}_state state;
+volatile double measured[{P}_N_STATES], command[{P}_N_INPUTS], now;
+
+int main(void)
+{{
+    double z[{P}_N_STATES], u[{P}_N_INPUTS];
+    int i;
+    {prefix}_init(&state);
+    for (;;) {{
+        for (i = 0; i < {P}_N_STATES; ++i) z[i] = measured[i];
+        {prefix}_step(&state, &{prefix}_default_params, z, now, u);
+        for (i = 0; i < {P}_N_INPUTS; ++i) command[i] = u[i];
+    }}
+}}
+"""
+
+
+def arm_sizes(source: Path, prefix: str, folder: Path) -> tuple[dict | None, dict | None]:
+    """``size`` of the object and of a linked program (newlib, ``nosys.specs``) for a Cortex-M7,
+    or ``None`` where ``arm-none-eabi-gcc`` or its C library is not installed."""
+    if not shutil.which("arm-none-eabi-gcc"):
+        return None, None
+    try:
+        obj = object_size(source, folder, "arm-none-eabi-gcc", ARM_FLAGS)
+    except subprocess.CalledProcessError:  # the compiler without its C library's headers
+        return None, None
+    main = folder / "firmware.c"
+    main.write_text(_firmware(prefix))
+    image = folder / "firmware.elf"
+    command = ["arm-none-eabi-gcc", "-std=c99", "-O2", *ARM_FLAGS, str(source), str(main), "-lm",
+               "--specs=nosys.specs", "-o", str(image)]
+    if subprocess.run(command, capture_output=True).returncode != 0:
+        return obj, None
+    lines = subprocess.run(["arm-none-eabi-size", str(image)], capture_output=True, text=True).stdout.splitlines()
+    text, data, bss = (int(v) for v in lines[1].split()[:3])
+    return obj, {"text": text, "data": data, "bss": bss}
+
+
 def _run(program: Path, *args) -> dict:
     done = subprocess.run([str(program), *map(str, args)], capture_output=True, text=True, check=True)
     out = {}
@@ -164,14 +209,21 @@ def _run(program: Path, *args) -> dict:
 
 
 def object_size(source: Path, folder: Path, compiler: str | None = None, flags=None) -> dict:
-    """``size`` (Berkeley: text, data, bss) of ``source`` compiled to an object with ``-O2``."""
+    """Sections of ``source`` compiled to an object with ``-O2`` (``size -A``): ``code`` (.text),
+    ``constants`` (.rodata: the default parameters and the code's literals), ``data``, ``bss``."""
     obj = folder / (source.stem + (".arm.o" if flags else ".o"))
     command = [find_compiler(compiler), "-std=c99", "-O2", *(flags or []), "-c", str(source), "-o", str(obj)]
     subprocess.run(command, capture_output=True, text=True, check=True)
     size_tool = shutil.which("arm-none-eabi-size" if flags else "size") or "size"
-    lines = subprocess.run([size_tool, str(obj)], capture_output=True, text=True, check=True).stdout.splitlines()
-    text, data, bss = (int(v) for v in lines[1].split()[:3])
-    return {"text": text, "data": data, "bss": bss}
+    listing = subprocess.run([size_tool, "-A", str(obj)], capture_output=True, text=True, check=True).stdout
+    sections = {}
+    for line in listing.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sections[parts[0]] = int(parts[1])
+    return {"code": sections.get(".text", 0),
+            "constants": sum(v for k, v in sections.items() if k.startswith(".rodata")),
+            "data": sections.get(".data", 0), "bss": sections.get(".bss", 0)}
 
 
 def operation_counts(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None):
@@ -203,12 +255,7 @@ def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = N
                       compiler)
     timed = _run(timer, files.trajectory, repeats if timing else 1)
     ns = timed["ns_per_step"][0] if timing else None
-    arm = None
-    if shutil.which("arm-none-eabi-gcc"):
-        try:
-            arm = object_size(files.source, files.folder, "arm-none-eabi-gcc", ARM_FLAGS)
-        except subprocess.CalledProcessError:  # a cross compiler without its C library's headers
-            arm = None
+    arm, image = arm_sizes(files.source, prefix, files.folder)
     g = files.generated
     fuzzy = getattr(g.scenario, "fuzzy", None)
     rules = None
@@ -223,6 +270,6 @@ def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = N
     return Footprint(
         scenario=g.scenario.name, kind=g.kind, rules=rules, state_bytes=int(timed["sizeof_state"][0]),
         params_bytes=int(timed["sizeof_params"][0]), state_bytes_32=ram32["state"], params_bytes_32=ram32["params"],
-        object_size=object_size(files.source, files.folder, compiler), arm_object_size=arm,
+        object_size=object_size(files.source, files.folder, compiler), arm_object_size=arm, arm_image_size=image,
         operations=mean, operations_max=largest_counts, ns_per_step=ns, samples=samples, largest_members=largest,
     )

@@ -74,7 +74,7 @@ def sampled_step(step, z, t, u):
             for stage in range(4):
                 _rk4_stage_state(step.filter_state, step.filter_rate, stage, RK4_NODES[stage] * h_sub, count,
                                  step.filter_stage)
-                filter_rates(stage, step.filter_stage, step.command, 0, step.filter_den, step.filter_rate)
+                filter_rates(stage, step.filter_stage, step.command, q, 0, step.filter_den, step.filter_rate)
             _rk4_update(step.filter_state, step.filter_rate, h_sub, count)
 
 

@@ -470,7 +470,7 @@ class FunctionTranslator:
         seeded: dict = {}
         for _ in range(8):  # widening of local types (int to float) converges in a step or two
             self.setup(args, seeded)
-            body = self.block(fn.body, top=True)
+            body = self.block(fn.body)
             if self.widened:
                 seeded = dict(self.local_types)
                 continue
@@ -518,7 +518,7 @@ class FunctionTranslator:
                 for t in (node.targets if isinstance(node, ast.Assign) else [node.target]):
                     for name in ([t] if isinstance(t, ast.Name) else t.elts if isinstance(t, ast.Tuple) else []):
                         if isinstance(name, ast.Name) and name.id in self.loop_targets:
-                            self.fail(node, f"loop variable {name.id!r} is assigned in the loop")
+                            self.fail(node, f"loop variable {name.id!r} is also assigned by an assignment")
         self._check_loop_scopes(fn.body, frozenset())
 
     def _check_loop_scopes(self, stmts, active):
@@ -589,23 +589,23 @@ class FunctionTranslator:
             self.fail(node, "a tuple or constant table cannot be written")
 
     # -- statements ------------------------------------------------------------------------------
-    def block(self, stmts, top=False) -> list:
+    def block(self, stmts) -> list:
         out = []
         for stmt in stmts:
             if terminates(out):
                 break  # unreachable after a return
-            out.extend(self.statement(stmt, top))
+            out.extend(self.statement(stmt))
         return out
 
-    def statement(self, node, top=False) -> list:
+    def statement(self, node) -> list:
         """One Python statement as C statements; tuples passed as arguments in it are built just
         before it, as local arrays."""
         saved, self.pending = self.pending, []
-        out = self._statement(node, top)
+        out = self._statement(node)
         pending, self.pending = self.pending, saved
         return pending + out
 
-    def _statement(self, node, top) -> list:
+    def _statement(self, node) -> list:
         self.line = node
         if isinstance(node, ast.Expr):
             if isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
@@ -617,7 +617,7 @@ class FunctionTranslator:
         if isinstance(node, ast.Pass):
             return []
         if isinstance(node, ast.Assign):
-            return self.assign(node, top)
+            return self.assign(node)
         if isinstance(node, ast.AugAssign):
             return self.aug_assign(node)
         if isinstance(node, ast.If):
@@ -648,15 +648,15 @@ class FunctionTranslator:
             return [Jump("break")]
         self.fail(node, f"the statement {type(node).__name__} cannot be translated")
 
-    def assign(self, node: ast.Assign, top) -> list:
+    def assign(self, node: ast.Assign) -> list:
         out = []
         if len(node.targets) > 1:  # a = b = value: value once, then copies
             first = node.targets[0]
             if not all(isinstance(t, ast.Name) for t in node.targets):
                 self.fail(node, "chained assignment to anything but names")
-            out += self.assign_name(first.id, self.expr(node.value), node, top)
+            out += self.assign_name(first.id, self.expr(node.value), node)
             for t in node.targets[1:]:
-                out += self.assign_name(t.id, self.load_name(first.id, node), node, top)
+                out += self.assign_name(t.id, self.load_name(first.id, node), node)
             return out
         target = node.targets[0]
         if isinstance(target, ast.Tuple):
@@ -669,15 +669,15 @@ class FunctionTranslator:
                 if any(isinstance(n, ast.Name) and n.id in names for n in ast.walk(value)):
                     self.fail(node, "tuple assignment whose right side reads its own targets")
             for t, value in zip(target.elts, node.value.elts):
-                out += self.assign_name(t.id, self.expr(value), node, top)
+                out += self.assign_name(t.id, self.expr(value), node)
             return out
         if isinstance(target, ast.Name):
-            return self.assign_name(target.id, self.expr(node.value), node, top)
+            return self.assign_name(target.id, self.expr(node.value), node)
         if isinstance(target, ast.Subscript):
             return [self.store(target, self.scalar(node.value, "a stored value"), "=", node)]
         self.fail(node, f"assignment to {type(target).__name__}")
 
-    def assign_name(self, name: str, value: Val, node, top) -> list:
+    def assign_name(self, name: str, value: Val, node) -> list:
         single = self.assign_count.get(name, 0) == 1 and name not in self.param_names
         cname = c_name(name)
         if name in self.param_names:
@@ -1029,6 +1029,8 @@ class FunctionTranslator:
     def binop(self, op, a: Val, b: Val, node) -> Val:
         names = a.names | b.names
         pure = a.pure and b.pure
+        if not a.pure and not b.pure:
+            self.fail(node, "two operands with side effects (C does not fix the order Python evaluates them in)")
         if op is ast.Pow:
             self.fail(node, "** cannot be translated (write the product)")
         if op not in (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod):
@@ -1178,6 +1180,8 @@ class FunctionTranslator:
         return v
 
     def call_function(self, ref: FunctionRef, args: list, node) -> Val:
+        if sum(not a.pure for a in args) > 1:
+            self.fail(node, "two arguments with side effects (C does not fix the order Python evaluates them in)")
         materialized = []
         for k, a in enumerate(args):
             if a.elements:  # a runtime tuple argument: a local C array

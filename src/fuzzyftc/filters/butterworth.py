@@ -29,15 +29,15 @@ ORDERS = (1, 2, 3, 4, 5)  # Table 2 gives orders 2-5; order 1 is 1/(s/omega_c + 
 
 
 @numba.njit(cache=True, inline="always")
-def filter_rates(stage, Zs, us, filter_offset, filter_den, dZ):
-    """Rates of the filters ``u_fi = H_L(s) u_i`` (Fig. 1) in companion form, fed ``us`` (q,).
+def filter_rates(stage, Zs, us, q, filter_offset, filter_den, dZ):
+    """Rates of the ``q`` filters ``u_fi = H_L(s) u_i`` (Fig. 1) in companion form, fed ``us`` (q,).
 
     The states of filter ``i`` are ``Zs[filter_offset + i n_f + j]``, ``j < n_f``; their rates go to
     ``dZ[stage, ...]`` at the same places. One definition for the compiled loop and the exported C
     step (:mod:`fuzzyftc.export`).
     """
     nf = filter_den.shape[0]
-    for i in range(us.shape[0]):
+    for i in range(q):
         base = filter_offset + i * nf
         acc = filter_den[0] * us[i]
         for j in range(nf):

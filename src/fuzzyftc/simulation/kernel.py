@@ -177,7 +177,7 @@ def _plant_and_filter(t, k, stage, Zs, n, plant, ua, us, disturbance, filter_off
         for j in range(orders[i] - 1):
             dZ[stage, off + j] = Zs[off + j + 1]  # integrator chain of (1)
         dZ[stage, off + orders[i] - 1] = f_buffer[i] + disturbance[row, i]  # y_i^(n) = f_i(x, u_i) + d_i(t)
-    filter_rates(stage, Zs, us, filter_offset, filter_den, dZ)
+    filter_rates(stage, Zs, us, q, filter_offset, filter_den, dZ)
 
 
 @numba.njit(cache=True, fastmath=FAST, inline="always")
