@@ -14,7 +14,11 @@ No dynamic allocation, no library but ``<math.h>``, fixed-size arrays sized from
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
+import re
+import textwrap
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -190,7 +194,36 @@ def _field_order(program, path):
     return order
 
 
-def _struct_definitions(prefix: str, kind: str, members: list) -> tuple[list[str], dict]:
+@functools.lru_cache(maxsize=None)
+def _field_comments(named_tuple_type) -> dict:
+    """``field -> comment`` from the ``name: type  # comment`` lines of a named tuple's source."""
+    try:
+        source = inspect.getsource(named_tuple_type)
+    except (OSError, TypeError):
+        return {}
+    out = {}
+    for match in re.finditer(r"^\s+(\w+):[^#\n]*#\s*(.+)$", source, re.MULTILINE):
+        out[match.group(1)] = match.group(2).replace("*/", "* /").strip()
+    return out
+
+
+def _comment(root, path: tuple) -> str:
+    """The comment of the field at ``path`` in its named tuple's definition, if it has one."""
+    node = root
+    for name in path[:-1]:
+        node = getattr(node, name)
+    return _field_comments(type(node)).get(path[-1], "")
+
+
+def _with_shape(shape: tuple, note: str) -> str:
+    """``note`` with the symbolic shape it starts with, ``(q, N)``, replaced by the actual one."""
+    actual = "(" + ", ".join(str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
+    if note.startswith("(") and ")" in note:
+        note = note.split(")", 1)[1]
+    return f"{actual} {note.strip()}".strip()
+
+
+def _struct_definitions(prefix: str, kind: str, members: list, root=None) -> tuple[list[str], dict]:
     """``typedef struct`` text for ``members`` (nested like the named tuples), innermost first."""
     tree: dict = {}
     for m in members:
@@ -207,11 +240,12 @@ def _struct_definitions(prefix: str, kind: str, members: list) -> tuple[list[str
                 tname = walk(child, path + (name,))
                 lines.append(f"    {tname} {c_name(name)};")
             else:
+                note = _comment(root, child.path) if root is not None else ""
                 if child.shape:
-                    shape = ", ".join(str(n) for n in child.shape)
-                    lines.append(f"    {C_SCALAR[child.dtype]} {c_name(name)}[{child.count}];  /* ({shape}) */")
+                    lines.append(f"    {C_SCALAR[child.dtype]} {c_name(name)}[{child.count}];  "
+                                 f"/* {_with_shape(child.shape, note)} */")
                 else:
-                    lines.append(f"    {C_SCALAR[child.dtype]} {c_name(name)};")
+                    lines.append(f"    {C_SCALAR[child.dtype]} {c_name(name)};" + (f"  /* {note} */" if note else ""))
         tname = f"{prefix}_{kind}" + "".join(f"_{p}" for p in path)
         if not lines:
             lines.append("    int unused;  /* C has no empty structs */")
@@ -270,10 +304,11 @@ def _describe_configuration(scenario, controller) -> list[str]:
 def _header(prefix, scenario, controller, plant, params, state, step, count) -> str:
     guard = f"{prefix.upper()}_CONTROLLER_H"
     P, S = f"{prefix}_params", f"{prefix}_state"
-    param_structs, _ = _struct_definitions(prefix, "params", params)
-    state_structs, _ = _struct_definitions(prefix, "state", state)
+    param_structs, _ = _struct_definitions(prefix, "params", params, step)
+    state_structs, _ = _struct_definitions(prefix, "state", state, step)
     n, q = plant.n_states, plant.q
-    config = ", ".join(_describe_configuration(scenario, controller))
+    config = textwrap.fill(", ".join(_describe_configuration(scenario, controller)), width=96,
+                           initial_indent=" * Configuration: ", subsequent_indent=" *   ")
     filter_note = (f"\n *   4. the Butterworth filter u_f (Fig. 1, order {scenario.filter.order}, cutoff "
                    f"{scenario.filter.cutoff:g} rad/s), which the law reads, fed sat(u_k) (actuator limit), by RK4\n"
                    f" *      with {step.substeps} substep(s) of dt / {step.substeps}, as the simulation integrates it."
@@ -294,7 +329,9 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
  * library but <math.h>, fixed-size arrays.
  *
  * Controller: {controller.description}.
- * Configuration: {config}.
+ {config[1:]}.
+ * Fixed in the code at export: the options that choose the law's branches (robust term,
+ * leakage, shared basis) and every array size. Every other number is data in {P}.
  * Plant {plant.name!r}: measured state z = [{", ".join(plant.state_names)}], command u = [{", ".join(plant.input_names)}].
  *
  * Discretisation (fuzzyftc sim.mode = "sampled", ambiguity A12): call {prefix}_step once per sample
