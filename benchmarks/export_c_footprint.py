@@ -8,7 +8,7 @@ instrumented build over the recorded trajectory, time per step of the -O2 build 
 (fuzzyftc.export.footprint.CYCLE_MODELS). Writes benchmarks/results/export_c_footprint.json.
 
     python benchmarks/export_c_footprint.py            # about half a minute
-    python benchmarks/export_c_footprint.py --quick    # 1 s trajectories, 2 repeats (CI smoke test)
+    python benchmarks/export_c_footprint.py --quick    # DAFFTTC only, 1 s trajectories, 2 repeats (CI smoke)
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ CONFIGURATIONS = {
 def main(quick: bool = False):
     rows = {}
     with tempfile.TemporaryDirectory() as work:
-        for label, (case, overrides) in CONFIGURATIONS.items():
+        for label, (case, overrides) in list(CONFIGURATIONS.items())[: 2 if quick else None]:
             sc = fuzzyftc.load_scenario(case, {**overrides, **({"sim.T": 1.0} if quick else {})})
             f = measure(sc, Path(work) / label.replace(" ", "_").replace(",", ""), repeats=2 if quick else 30)
             row = dataclasses.asdict(f)

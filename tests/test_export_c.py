@@ -2,9 +2,12 @@
 
 - every kind exports, compiles with ``-std=c99 -Wall -Wextra -Werror -pedantic``, and runs in
   closed loop with the simulated plant (the same compiled loop, the C step called through a
-  function pointer) within 1e-9 of the kernel's sampled mode on the three paper cases; DAFFTTC over
-  the papers' 20 s, the other kinds over 4 s; so do DAFFTTC's robust options and the filtered
-  fuzzy input (A4); a C step whose sample time is changed by 10 % is caught by the same check;
+  function pointer) within 1e-9 of the kernel's sampled mode on the three paper cases over the
+  papers' 20 s; SMC with its default boundary layer over 1.2 s only, because that loop chatters at
+  the sample rate and amplifies any last-bit difference (the kernel against itself with x(0) moved
+  by one ulp passes 1e-9 at 1.45 s, asserted here), and with ``tanh`` switching over 20 s; so do
+  DAFFTTC's robust options and the filtered fuzzy input (A4); a C step whose sample time is
+  changed by 10 % is caught by the same check;
 - the generated replay program passes on the recorded trajectory and fails on a tampered one;
 - the instrumented build counts what the law does: ``exp`` per step is the number of fuzzy sets
   (the basis is shared), and the multiplications grow with the sets as the law's loops say;
@@ -15,9 +18,13 @@
 """
 
 import ctypes
+import dataclasses
+import json
 import math
 import re
 import subprocess
+import sys
+from pathlib import Path
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -41,8 +48,16 @@ STRICT = COMPILE_FLAGS.split()
 runner = CliRunner()
 
 
+# the default SMC (sat, phi = 0.2, k = 30) chatters at dt = 0.01: its loop amplifies one ulp past
+# 1e-9 within 1.45 s (benchmarks/export_c_closed_loop.py), so no second implementation can follow it
+# longer unless it rounds exactly as the kernel does
+SMC_HORIZON = 1.2
+
+
 def scenario_for(kind, case, **overrides):
-    base = {} if kind == "daffttc" else {"controller.kind": kind, "sim.T": 4.0}
+    base = {} if kind == "daffttc" else {"controller.kind": kind}
+    if kind == "smc" and "controller.switching" not in overrides:
+        base["sim.T"] = SMC_HORIZON
     return fuzzyftc.load_scenario(case, {**base, **overrides})
 
 
@@ -68,6 +83,24 @@ def test_exported_kind_compiles_strictly_and_reproduces_the_kernel_in_closed_loo
     assert check.max_state_difference <= TOLERANCE
     assert check.max_command_difference <= TOLERANCE
     assert check.max_applied_difference <= TOLERANCE
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_smc_with_smooth_switching_reproduces_the_kernel_over_20_s(case, tmp_path):
+    check = closed_loop_check(scenario_for("smc", case, **{"controller.switching": "tanh"}), tmp_path)
+    assert check.samples == 2001 and check.max_difference <= TOLERANCE
+
+
+def test_default_smc_loop_amplifies_one_ulp_after_the_tested_horizon():
+    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.mode": "sampled", "sim.T": 3.0})
+    compiled = compile_scenario(sc)
+    moved = compiled.Z0.copy()
+    moved[0] = np.nextafter(moved[0], np.inf)
+    a = run_compiled(compiled, 1)
+    b = run_compiled(dataclasses.replace(compiled, Z0=moved), 1)
+    difference = np.max(np.abs(a.x - b.x), axis=1)
+    beyond = a.t[np.flatnonzero(difference > TOLERANCE)]
+    assert beyond.size and SMC_HORIZON < beyond[0] < 3.0  # chaotic, but not before the horizon tested
 
 
 ROBUST = {
@@ -365,3 +398,15 @@ def test_translator_refuses_python_it_cannot_keep():
 
     with pytest.raises(TranslationError, match="// and % of floats"):
         c_function(float_modulo, ["float"], "f")
+
+
+def test_export_benchmarks_run_quick():
+    benchmarks = Path(__file__).parent.parent / "benchmarks"
+    for script in ("export_c_footprint.py", "export_c_closed_loop.py"):
+        res = subprocess.run([sys.executable, str(benchmarks / script), "--quick"], capture_output=True, text=True,
+                             timeout=600)
+        assert res.returncode == 0, res.stderr[-2000:]
+    footprint = json.loads((benchmarks / "results" / "export_c_footprint_quick.json").read_text())
+    assert footprint["rows"]["daffttc, 625 rules"]["operations"]["exp"] == 20
+    closed = json.loads((benchmarks / "results" / "export_c_closed_loop_quick.json").read_text())
+    assert closed["largest"] <= TOLERANCE  # 1 s: within the default SMC's horizon too

@@ -317,8 +317,10 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
     if count:
         fields = "".join(f"    unsigned long {name};\n" for name in COUNTED)
         counts = (f"\n/* Operation counters of the instrumented build (fuzzyftc footprint). */\n"
-                  f"typedef struct {{\n{fields}}} {prefix}_op_counts_t;\nextern {prefix}_op_counts_t {prefix}_op_counts;\n")
+                  f"typedef struct {{\n{fields}}} {prefix}_op_counts_t;\n"
+                  f"extern {prefix}_op_counts_t {prefix}_op_counts;\n")
     state_names = ", ".join(f"{b.name}[{b.size}]" for b in controller.states(scenario.controller, plant)) or "none"
+    states, inputs = ", ".join(plant.state_names), ", ".join(plant.input_names)
     ram_state = sum(m.bytes() for m in state)
     ram_params = sum(m.bytes() for m in params)
     return f"""/*
@@ -332,7 +334,7 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
  {config[1:]}.
  * Fixed in the code at export: the options that choose the law's branches (robust term,
  * leakage, shared basis) and every array size. Every other number is data in {P}.
- * Plant {plant.name!r}: measured state z = [{", ".join(plant.state_names)}], command u = [{", ".join(plant.input_names)}].
+ * Plant {plant.name!r}: measured state z = [{states}], command u = [{inputs}].
  *
  * Discretisation (fuzzyftc sim.mode = "sampled", ambiguity A12): call {prefix}_step once per sample
  * t_k = k dt, dt = {float_literal(step.dt)} s, and hold u over [t_k, t_k + dt) (zero-order hold). It computes

@@ -113,6 +113,7 @@ class ClosedLoopCheck:
     max_command_difference: float  # max |u_C - u_kernel|
     max_applied_difference: float  # max |u^f_C - u^f_kernel| (after the limit and the faults)
     library: Path
+    scenario_used: Any = None  # the scenario as run (sampled mode)
 
     @property
     def max_difference(self) -> float:
@@ -194,4 +195,5 @@ def closed_loop_check(scenario, folder: Path, prefix: str = "fz", compiler: str 
     return ClosedLoopCheck(scenario=generated.scenario.name, kind=generated.kind, samples=kernel.samples,
                            max_state_difference=largest(with_c.x, kernel.x),
                            max_command_difference=largest(with_c.u, kernel.u),
-                           max_applied_difference=largest(with_c.ua, kernel.ua), library=library)
+                           max_applied_difference=largest(with_c.ua, kernel.ua), library=library,
+                           scenario_used=generated.scenario)

@@ -42,11 +42,13 @@ def export_c(
     ram = g.ram()
     mode = "" if sc.sim.mode == "sampled" else " (the scenario says sim.mode = 'continuous'; the C is its sampled mode)"
     console.print(f"{g.kind} controller of {sc.name} as C99{mode}: {files.header.name}, {files.source.name}, "
-                  f"{files.replay.name}, {files.trajectory.name} ({files.samples} samples) in {out}/", highlight=False, soft_wrap=True)
+                  f"{files.replay.name}, {files.trajectory.name} ({files.samples} samples) in {out}/",
+                  highlight=False, soft_wrap=True)
     console.print(f"  state {ram['state']} bytes, parameters {ram['params']} bytes; step every dt = {g.dt:g} s"
                   + ("; integrates the Butterworth filter (the law reads u_f)" if g.filtered else ""),
                   highlight=False, soft_wrap=True)
-    console.print(f"  build and replay:  cd {out} && {files.compile_command} && {files.run_command}", highlight=False, soft_wrap=True)
+    console.print(f"  build and replay:  cd {out} && {files.compile_command} && {files.run_command}",
+                  highlight=False, soft_wrap=True)
     if check:
         _check(sc, files, prefix, compiler, _fail, console)
 

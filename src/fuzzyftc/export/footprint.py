@@ -84,7 +84,8 @@ def _harness(prefix: str, count: bool) -> str:
             f"        delta = {prefix}_op_counts.{n} - before[{k}]; totals[{k}] += delta; "
             f"if (delta > largest[{k}]) largest[{k}] = delta;" for k, n in enumerate(names))
         snapshot = "\n".join(f"        before[{k}] = {prefix}_op_counts.{n};" for k, n in enumerate(names))
-        body = f"""    unsigned long before[{len(names)}], totals[{len(names)}] = {{0}}, largest[{len(names)}] = {{0}}, delta;
+        slots = len(names)
+        body = f"""    unsigned long before[{slots}], totals[{slots}] = {{0}}, largest[{slots}] = {{0}}, delta;
     static const char *names[{len(names)}] = {{{", ".join(f'"{n}"' for n in names)}}};
     {prefix}_init(&state);
     for (k = 0; k < rows; ++k) {{
@@ -226,11 +227,12 @@ def object_size(source: Path, folder: Path, compiler: str | None = None, flags=N
             "data": sections.get(".data", 0), "bss": sections.get(".bss", 0)}
 
 
-def operation_counts(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None):
+def operation_counts(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None, files=None):
     """Operations per step of the instrumented build replaying the recorded trajectory ->
-    ``(mean per step, largest in one step, samples)``, dicts keyed by :data:`COUNTED`."""
+    ``(mean per step, largest in one step, samples)``, dicts keyed by :data:`COUNTED`.
+    ``files``: the scenario's :func:`~fuzzyftc.export.files.export_c` output, if already written."""
     folder = Path(folder)
-    files = export_c(scenario, folder / "plain", prefix)
+    files = files or export_c(scenario, folder / "plain", prefix)
     counted = generate(scenario, prefix, count=True)
     count_folder = folder / "counted"
     count_folder.mkdir(parents=True, exist_ok=True)
@@ -248,8 +250,8 @@ def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = N
             repeats: int = 20) -> Footprint:
     """The footprint of ``scenario``'s exported step (writes into ``folder``)."""
     folder = Path(folder)
-    mean, largest_counts, samples = operation_counts(scenario, folder, prefix, compiler)
     files = export_c(scenario, folder / "plain", prefix)
+    mean, largest_counts, samples = operation_counts(scenario, folder, prefix, compiler, files)
     (files.folder / "timing.c").write_text(_harness(prefix, False))
     timer = compile_c([files.source, files.folder / "timing.c"], files.folder / "timing", COMPILE_FLAGS.split(),
                       compiler)

@@ -293,8 +293,10 @@ COUNTED = ("add", "mul", "div", "compare") + tuple(sorted({c for c, _, t in MATH
 def helper_sources(prefix: str) -> dict[str, str]:
     """Small C helpers with Python's semantics, emitted when the code uses them."""
     return {
-        "fmin": f"static double {prefix}_fmin(double a, double b)\n{{\n    return b < a ? b : a;  /* Python's min */\n}}",
-        "fmax": f"static double {prefix}_fmax(double a, double b)\n{{\n    return b > a ? b : a;  /* Python's max */\n}}",
+        "fmin": f"static double {prefix}_fmin(double a, double b)\n{{\n    return b < a ? b : a;  /* Python's min */"
+                "\n}",
+        "fmax": f"static double {prefix}_fmax(double a, double b)\n{{\n    return b > a ? b : a;  /* Python's max */"
+                "\n}",
         "labs": f"static long {prefix}_labs(long a)\n{{\n    return a < 0 ? -a : a;\n}}",
         "lmin": f"static long {prefix}_lmin(long a, long b)\n{{\n    return b < a ? b : a;\n}}",
         "lmax": f"static long {prefix}_lmax(long a, long b)\n{{\n    return b > a ? b : a;\n}}",
@@ -1137,8 +1139,9 @@ class FunctionTranslator:
                 self.fail(node, f"the comparison {type(op).__name__}")
             a, b = operands[k], operands[k + 1]
             if a.is_const and b.is_const:
-                value = {"<": a.const < b.const, "<=": a.const <= b.const, ">": a.const > b.const,
-                         ">=": a.const >= b.const, "==": a.const == b.const, "!=": a.const != b.const}[symbols[type(op)]]
+                value = {ast.Lt: a.const < b.const, ast.LtE: a.const <= b.const, ast.Gt: a.const > b.const,
+                         ast.GtE: a.const >= b.const, ast.Eq: a.const == b.const,
+                         ast.NotEq: a.const != b.const}[type(op)]
                 if not value:
                     return literal(False)
                 continue
