@@ -62,6 +62,7 @@ SCALARS = (FLOAT, INT, BOOL)
 PRIMARY, UNARY, MUL, ADD, REL, EQ, AND, OR, COND = 16, 15, 13, 12, 10, 9, 5, 4, 3
 
 NO_VALUE = object()
+PACKAGE = Path(__file__).resolve().parents[1]  # the fuzzyftc package folder
 
 
 @dataclass(frozen=True)
@@ -324,8 +325,9 @@ class Specialization:
     uses_S: bool = False
     pure: bool = True
     return_type: str | None = None
-    body: list = field(default_factory=list)
-    declarations: list = field(default_factory=list)
+    body: list = field(default_factory=list)  # statements, after dead-code elimination
+    declarations: list = field(default_factory=list)  # (cname, C declaration, declared where first assigned)
+    param_decls: list = field(default_factory=list)  # C declarations of the used parameters
     calls: set = field(default_factory=set)  # cnames of the specialisations it calls
     done: bool = False
 
@@ -351,6 +353,7 @@ class Program:
         self.names: set = set()
         self.helpers: set = set()
         self.tables: dict = {}  # cname -> (ctype, values)
+        self.root_value = None  # the named tuple at path () (for the order of the structs' members)
 
     def function_name(self, label: str) -> str:
         base = f"{self.prefix}_{label}"
@@ -425,9 +428,9 @@ def function_source(function) -> tuple[ast.FunctionDef, str, int]:
     node = tree.body[0]
     if not isinstance(node, ast.FunctionDef):
         raise TranslationError(f"{function.__qualname__}: not a plain function")
-    path = Path(path)
-    parts = path.parts
-    short = "/".join(parts[parts.index("fuzzyftc"):]) if "fuzzyftc" in parts else path.name
+    path = Path(path).resolve()
+    # fuzzyftc's own files as fuzzyftc/..., anyone else's by their name
+    short = path.relative_to(PACKAGE.parent).as_posix() if path.is_relative_to(PACKAGE) else path.name
     return node, short, function.__code__.co_firstlineno
 
 
@@ -442,7 +445,6 @@ class FunctionTranslator:
         if function.__closure__:
             self.globals.update(zip(function.__code__.co_freevars, (c.cell_contents for c in function.__closure__)))
         self.args = args
-        self.line = self.first_line
 
     # -- errors --------------------------------------------------------------------------------
     def where(self, node=None) -> str:
@@ -560,7 +562,6 @@ class FunctionTranslator:
         self.spec.pure = True
         self.returns: list = []
         self.pending: list = []
-        self.counter = 0
         for k, (name, arg) in enumerate(zip(self.param_names, args)):
             if arg.is_const or isinstance(arg.type, (StructRef, FunctionRef, Module, Builtin, TupleType)):
                 self.bindings[name] = arg
@@ -608,7 +609,6 @@ class FunctionTranslator:
         return pending + out
 
     def _statement(self, node) -> list:
-        self.line = node
         if isinstance(node, ast.Expr):
             if isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
                 return []  # docstring
@@ -805,8 +805,7 @@ class FunctionTranslator:
         mutable_reads = {c_name(a) for a in assigned} | {"S"} | {c for c, t, _ in self.spec.params
                                                            if isinstance(t, ArrayType)}
         if not stop.is_const and (stop.names & mutable_reads or not stop.pure):
-            self.counter += 1
-            hoisted = f"{c_name(node.target.id)}_stop{self.counter if self.counter > 1 else ''}"
+            hoisted = f"{c_name(node.target.id)}_stop"  # set right before its loop, so loops may share it
             self.local_types[hoisted] = INT
             out.append(SetLocal(hoisted, stop))
             stop = Val(hoisted, INT, names=frozenset({hoisted}), nonneg=stop.nonneg)
@@ -843,7 +842,6 @@ class FunctionTranslator:
         return v
 
     def expr(self, node, test=False) -> Val:
-        self.line = node
         if isinstance(node, ast.Constant):
             if isinstance(node.value, (bool, int, float)):
                 return literal(node.value)
@@ -1078,7 +1076,9 @@ class FunctionTranslator:
         left = paren(a, prec)
         if op is ast.Div and a.type != FLOAT and b.type != FLOAT:
             left = f"(double){paren(a, UNARY)}"
-        val = Val(f"{left} {sym} {paren(b, prec + 1)}", t, prec, names=names, pure=pure, nonneg=nonneg)
+        # integer addition is associative (no rounding), so a + (b + c) needs no parentheses
+        right = paren(b, prec if (t == INT and op is ast.Add and b.type != FLOAT) else prec + 1)
+        val = Val(f"{left} {sym} {right}", t, prec, names=names, pure=pure, nonneg=nonneg)
         if self.program.count and t == FLOAT:
             counter = {"+": "add", "-": "add", "*": "mul", "/": "div"}[sym]
             val = Val(f"(++{self.program.prefix}_op_counts.{counter}, {val.code})", t, names=names, pure=pure)
