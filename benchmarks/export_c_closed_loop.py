@@ -11,12 +11,9 @@ benchmarks/results/export_c_closed_loop.json.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import tempfile
 from pathlib import Path
-
-import numpy as np
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
@@ -24,25 +21,11 @@ sys.path.insert(0, str(HERE))
 from results_io import save  # noqa: E402
 
 import fuzzyftc  # noqa: E402
-from fuzzyftc.export.closed_loop import closed_loop_check  # noqa: E402
-from fuzzyftc.simulation.engine import compile_scenario, run_compiled  # noqa: E402
+from fuzzyftc.export.closed_loop import closed_loop_check, one_ulp_sensitivity  # noqa: E402
 
 KINDS = {"daffttc": {}, "adaptive-fuzzy": {}, "pid": {}, "smc": {}, "smc, tanh": {"controller.switching": "tanh"},
          "computed-torque": {}}
 CASES = ("paper-case1", "paper-case2", "paper-case3")
-
-
-def one_ulp_sensitivity(scenario) -> tuple[float, float]:
-    """``(max |x - x'|, first time it exceeds 1e-9)`` of the kernel's sampled mode against itself
-    with ``x11(0)`` moved to the next double."""
-    compiled = compile_scenario(scenario)
-    moved = compiled.Z0.copy()
-    moved[0] = np.nextafter(moved[0], np.inf)
-    a = run_compiled(compiled, 1)
-    b = run_compiled(dataclasses.replace(compiled, Z0=moved), 1)
-    difference = np.max(np.abs(a.x - b.x), axis=1)
-    beyond = np.flatnonzero(difference > 1e-9)
-    return float(difference.max()), float(a.t[beyond[0]]) if beyond.size else float("inf")
 
 
 def main(quick: bool = False):

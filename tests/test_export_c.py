@@ -35,7 +35,9 @@ import fuzzyftc
 from fuzzyftc.cli import EXIT_BAD_INPUT, app
 from fuzzyftc.controllers import Controller, ControllerConfig, register_controller
 from fuzzyftc.export.c_code import COMPILE_FLAGS, ExportError, generate
-from fuzzyftc.export.closed_loop import build_library, closed_loop_check, compile_c, load_step, run_with_c
+from fuzzyftc.export.command import EXIT_CHECK_FAILED
+from fuzzyftc.export.closed_loop import (build_library, closed_loop_check, compile_c, load_step,
+                                         one_ulp_sensitivity, run_with_c)
 from fuzzyftc.export.files import export_c
 from fuzzyftc.export.footprint import operation_counts
 from fuzzyftc.export.translate import TranslationError, c_function
@@ -92,15 +94,11 @@ def test_smc_with_smooth_switching_reproduces_the_kernel_over_20_s(case, tmp_pat
 
 
 def test_default_smc_loop_amplifies_one_ulp_after_the_tested_horizon():
-    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.mode": "sampled", "sim.T": 3.0})
-    compiled = compile_scenario(sc)
-    moved = compiled.Z0.copy()
-    moved[0] = np.nextafter(moved[0], np.inf)
-    a = run_compiled(compiled, 1)
-    b = run_compiled(dataclasses.replace(compiled, Z0=moved), 1)
-    difference = np.max(np.abs(a.x - b.x), axis=1)
-    beyond = a.t[np.flatnonzero(difference > TOLERANCE)]
-    assert beyond.size and SMC_HORIZON < beyond[0] < 3.0  # chaotic, but not before the horizon tested
+    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.T": 3.0})
+    spread, since = one_ulp_sensitivity(sc)
+    assert SMC_HORIZON < since < 3.0 and spread > 1e-3  # chaotic, but not before the horizon tested
+    calm, never = one_ulp_sensitivity(scenario_for("smc", "paper-case1", **{"controller.switching": "tanh"}))
+    assert calm < 1e-12 and never == math.inf
 
 
 ROBUST = {
@@ -325,11 +323,33 @@ def test_cli_writes_the_files_and_prints_the_compile_command(tmp_path):
     assert len((out / "case3_trajectory.csv").read_text().splitlines()) == 302
 
 
-def test_cli_check_compiles_replays_and_closes_the_loop(tmp_path):
-    res = runner.invoke(app, ["export-c", "paper-case2", "--out", str(tmp_path), "--set", "sim.T=3", "--check"])
+def test_cli_check_compiles_replays_and_closes_the_loop(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # --out relative to where the user is
+    res = runner.invoke(app, ["export-c", "paper-case2", "--out", "case2", "--set", "sim.T=3", "--check"])
     assert res.exit_code == 0, res.output
     assert re.search(r"replay: 301 samples replayed: .* PASS", res.output)
     assert re.search(r"closed loop with the simulated plant, 301 samples: .* PASS", res.output.replace("\n", " "))
+
+
+def test_cli_check_fails_on_a_loop_that_amplifies_rounding_and_says_why(tmp_path, monkeypatch):
+    # whether and when the C and the kernel first round apart depends on the machine; what the
+    # command does then does not: a closed-loop difference as if the loop had amplified one
+    from fuzzyftc.export import closed_loop
+
+    real = closed_loop.closed_loop_check
+
+    def apart(*args, **kwargs):
+        return dataclasses.replace(real(*args, **kwargs), max_state_difference=0.5)
+
+    monkeypatch.setattr(closed_loop, "closed_loop_check", apart)
+    res = runner.invoke(app, ["export-c", "paper-case1", "--out", str(tmp_path), "--set", "controller.kind=smc",
+                              "--set", "sim.T=3", "--check"])
+    assert res.exit_code == EXIT_CHECK_FAILED, res.output
+    text = res.output.replace("\n", " ")
+    assert re.search(r"replay: 301 samples replayed: .* PASS", text)  # every recorded command is reproduced
+    assert re.search(r"closed loop with the simulated plant, 301 samples: max \|x_C - x\| = 0.5, .* FAIL", text)
+    assert re.search(r"moved by one ulp: max \|dx\| = [0-9.e-]+, beyond 1e-09 from t = 1\.[0-9]+ s", text)
+    assert "departs from the simulation by 0.5; the loop amplifies last-bit differences as much by itself" in text
 
 
 # ---------------------------------------------------------------------------------------------

@@ -321,8 +321,8 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
                   f"extern {prefix}_op_counts_t {prefix}_op_counts;\n")
     state_names = ", ".join(f"{b.name}[{b.size}]" for b in controller.states(scenario.controller, plant)) or "none"
     states, inputs = ", ".join(plant.state_names), ", ".join(plant.input_names)
-    ram_state = sum(m.bytes() for m in state)
-    ram_params = sum(m.bytes() for m in params)
+    ram_state, ram_params = sum(m.bytes() for m in state), sum(m.bytes() for m in params)
+    ram_state32, ram_params32 = sum(m.bytes(4) for m in state), sum(m.bytes(4) for m in params)
     return f"""/*
  * {prefix}_controller.h: the {controller.kind!r} controller of scenario {scenario.name!r}, as C99.
  *
@@ -343,7 +343,8 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
  *   3. states_(k+1) = states_k + dt r_k (forward Euler), then the controller's own update with the
  *      Euler weights (dt, 0, 0, 0) (DAFFTTC and adaptive-fuzzy: theta by eq. (16), projections).{filter_note}
  *
- * Memory on this build (8-byte long): state {ram_state} bytes, parameters {ram_params} bytes.
+ * Memory: state {ram_state} bytes, parameters {ram_params} bytes with an 8-byte long (64-bit hosts);
+ * {ram_state32} and {ram_params32} bytes with a 4-byte long (32-bit microcontrollers).
  *
  * Use:
  *   {S} state;

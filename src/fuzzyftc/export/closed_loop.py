@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import hashlib
+import math
 import shutil
 import subprocess
 from pathlib import Path
@@ -29,7 +30,7 @@ from numba import types
 
 from ..controllers.base import Controller, ControllerConfig
 from ..simulation.engine import compile_scenario, run_compiled
-from .c_code import CController, ExportError, generate
+from .c_code import CController, ExportError, generate, sampled_scenario
 
 #: ``void <prefix>_step(state *, const params *, const double *z, double t, double *u)`` as Numba
 #: calls it: pointers passed as addresses (the same registers on every ABI Numba targets)
@@ -162,6 +163,22 @@ def run_with_c(compiled, data: CompiledStepData, log_every: int = 1):
     with_c = dataclasses.replace(compiled, controller=CompiledStep(), controller_data=data,
                                  Z0=compiled.Z0[: plant.n_states + plant.q * nf].copy(), state_blocks=())
     return run_compiled(with_c, log_every)
+
+
+def one_ulp_sensitivity(scenario) -> tuple[float, float]:
+    """How much the loop itself amplifies rounding: the kernel's sampled mode against itself with
+    ``x(0)[0]`` moved to the next double -> ``(max |x - x'|, first time it exceeds 1e-9 [s])``
+    (``inf`` if never). Where this grows to the size of the trajectory, so does any last-bit
+    difference between two implementations of the controller."""
+    compiled = compile_scenario(sampled_scenario(scenario))
+    moved = compiled.Z0.copy()
+    moved[0] = np.nextafter(moved[0], np.inf)
+    a = run_compiled(compiled, 1)
+    b = run_compiled(dataclasses.replace(compiled, Z0=moved), 1)
+    rows = min(a.samples, b.samples)
+    difference = np.max(np.abs(a.x[:rows] - b.x[:rows]), axis=1)
+    beyond = np.flatnonzero(difference > 1e-9)
+    return float(difference.max()), float(a.t[beyond[0]]) if beyond.size else math.inf
 
 
 def closed_loop_check(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None) -> ClosedLoopCheck:

@@ -55,7 +55,7 @@ def export_c(
 
 def _check(sc, files, prefix, compiler, fail, console):
     from .c_code import COMPILE_FLAGS, ExportError
-    from .closed_loop import closed_loop_check, compile_c
+    from .closed_loop import closed_loop_check, compile_c, one_ulp_sensitivity
 
     folder = files.folder
     try:
@@ -63,7 +63,7 @@ def _check(sc, files, prefix, compiler, fail, console):
                             compiler)
     except ExportError as exc:
         fail(str(exc), EXIT_CHECK_FAILED)
-    done = subprocess.run([str(program), str(files.trajectory)], capture_output=True, text=True, cwd=folder)
+    done = subprocess.run([str(program.resolve()), str(files.trajectory.resolve())], capture_output=True, text=True)
     console.print(f"  replay: {done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr.strip()}",
                   highlight=False, soft_wrap=True)
     with tempfile.TemporaryDirectory() as work:
@@ -74,8 +74,17 @@ def _check(sc, files, prefix, compiler, fail, console):
                       f"max |u^f_C - u^f| = {result.max_applied_difference:.3g} (tolerance "
                       f"{CLOSED_LOOP_TOLERANCE:g}): {'PASS' if worst <= CLOSED_LOOP_TOLERANCE else 'FAIL'}",
                       highlight=False, soft_wrap=True)
-    if done.returncode != 0 or not worst <= CLOSED_LOOP_TOLERANCE:
-        fail(f"{sc.name}: the C controller does not reproduce the simulation (see above)", EXIT_CHECK_FAILED)
+    if done.returncode != 0:
+        fail(f"{sc.name}: the C step does not reproduce the recorded commands (see above)", EXIT_CHECK_FAILED)
+    if not worst <= CLOSED_LOOP_TOLERANCE:
+        spread, since = one_ulp_sensitivity(sc)
+        console.print(f"  the simulation against itself with x(0) moved by one ulp: max |dx| = {spread:.3g}"
+                      + (f", beyond {CLOSED_LOOP_TOLERANCE:g} from t = {since:g} s" if since < float("inf") else ""),
+                      highlight=False, soft_wrap=True)
+        why = (" the loop amplifies last-bit differences as much by itself (docs/export_c.md)"
+               if spread > 1e3 * CLOSED_LOOP_TOLERANCE else "")
+        fail(f"{sc.name}: the closed loop with the C departs from the simulation by {worst:.3g};{why or ' see above'}",
+             EXIT_CHECK_FAILED)
 
 
 # resolved by Typer when the command runs; imported last so that either module can be imported first
