@@ -27,7 +27,7 @@ from ..controllers.base import Controller
 from ..simulation.engine import compile_scenario
 from .step import SampledStep, pack_step, sampled_step
 from .translate import (C_SCALAR, COUNTED, FLOAT, INT, RESERVED, ArrayType, Program, StructRef, TranslationError,
-                        Val, array_dtype, c_name, emit_function, float_literal, helper_sources, literal)
+                        Val, array_dtype, emit_function, float_literal, helper_sources, literal, member_name)
 
 COMPILE_FLAGS = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
 
@@ -238,14 +238,15 @@ def _struct_definitions(prefix: str, kind: str, members: list, root=None) -> tup
         for name, child in node.items():
             if isinstance(child, dict):
                 tname = walk(child, path + (name,))
-                lines.append(f"    {tname} {c_name(name)};")
+                lines.append(f"    {tname} {member_name(name)};")
             else:
                 note = _comment(root, child.path) if root is not None else ""
                 if child.shape:
-                    lines.append(f"    {C_SCALAR[child.dtype]} {c_name(name)}[{child.count}];  "
+                    lines.append(f"    {C_SCALAR[child.dtype]} {member_name(name)}[{child.count}];  "
                                  f"/* {_with_shape(child.shape, note)} */")
                 else:
-                    lines.append(f"    {C_SCALAR[child.dtype]} {c_name(name)};" + (f"  /* {note} */" if note else ""))
+                    comment = f"  /* {note} */" if note else ""
+                    lines.append(f"    {C_SCALAR[child.dtype]} {member_name(name)};{comment}")
         tname = f"{prefix}_{kind}" + "".join(f"_{p}" for p in path)
         if not lines:
             lines.append("    int unused;  /* C has no empty structs */")
@@ -281,18 +282,18 @@ def _initializer(tree: dict, depth: int) -> str:
     parts = []
     for name, child in tree.items():
         if isinstance(child, dict):
-            parts.append(f"{pad}.{c_name(name)} = {{\n{_initializer(child, depth + 1)}\n{pad}}},")
+            parts.append(f"{pad}.{member_name(name)} = {{\n{_initializer(child, depth + 1)}\n{pad}}},")
         elif child.shape:
-            parts.append(f"{pad}.{c_name(name)} = {{\n{_wrap(_values(child), pad + '    ')}\n{pad}}},")
+            parts.append(f"{pad}.{member_name(name)} = {{\n{_wrap(_values(child), pad + '    ')}\n{pad}}},")
         else:
-            parts.append(f"{pad}.{c_name(name)} = {_values(child)[0]},")
+            parts.append(f"{pad}.{member_name(name)} = {_values(child)[0]},")
     return "\n".join(parts) if parts else f"{pad}.unused = 0,"
 
 
 # -- files --------------------------------------------------------------------------------------
 
 
-def _describe_configuration(scenario, controller) -> list[str]:
+def _describe_configuration(scenario) -> list[str]:
     config = scenario.controller
     lines = []
     for name in type(config).model_fields:
@@ -307,7 +308,7 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
     param_structs, _ = _struct_definitions(prefix, "params", params, step)
     state_structs, _ = _struct_definitions(prefix, "state", state, step)
     n, q = plant.n_states, plant.q
-    config = textwrap.fill(", ".join(_describe_configuration(scenario, controller)), width=96,
+    config = textwrap.fill(", ".join(_describe_configuration(scenario)), width=96,
                            initial_indent=" * Configuration: ", subsequent_indent=" *   ")
     filter_note = (f"\n *   4. the Butterworth filter u_f (Fig. 1, order {scenario.filter.order}, cutoff "
                    f"{scenario.filter.cutoff:g} rad/s), which the law reads, fed sat(u_k) (actuator limit), by RK4\n"
@@ -400,7 +401,7 @@ def _source(prefix, scenario, program, entry, params, state, step, count) -> str
     # initial state tables and the fills of uniform arrays
     init_lines, tables = [], []
     for m in state:
-        access = "S->" + ".".join(c_name(p) for p in m.path)
+        access = "S->" + ".".join(member_name(p) for p in m.path)
         values = np.asarray(m.value).ravel()
         if values.size and np.all(values == values[0]) and not (m.dtype == FLOAT and math.isnan(values[0])) \
                 and np.signbit(values).all() == np.signbit(values[0]):

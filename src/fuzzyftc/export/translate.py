@@ -263,6 +263,12 @@ def c_name(name: str) -> str:
     return name + "_" if name in RESERVED else name
 
 
+def member_name(name: str) -> str:
+    """A named tuple's field as a struct member: members have their own name space in C, so only
+    keywords and the object-like macros of ``<math.h>`` need renaming."""
+    return name + "_" if name in C_KEYWORDS or name in ("INFINITY", "NAN", "HUGE_VAL") else name
+
+
 def snake(text: str) -> str:
     out = []
     for i, ch in enumerate(text):
@@ -366,7 +372,7 @@ class Program:
     def field_code(self, path: tuple) -> tuple[str, str]:
         """``(C access, struct pointer name)`` of a field at ``path``."""
         holder = "S" if ("field",) + path in self.mutable else "P"
-        return f"{holder}->" + ".".join(c_name(p) for p in path), holder
+        return f"{holder}->" + ".".join(member_name(p) for p in path), holder
 
     def specialize(self, function, label: str, args: list, site: str, entry_name: str | None = None) -> Specialization:
         key = (function, tuple(_arg_key(a) for a in args))
