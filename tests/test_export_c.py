@@ -420,13 +420,18 @@ def test_translator_refuses_python_it_cannot_keep():
         c_function(float_modulo, ["float"], "f")
 
 
-def test_export_benchmarks_run_quick():
-    benchmarks = Path(__file__).parent.parent / "benchmarks"
-    for script in ("export_c_footprint.py", "export_c_closed_loop.py"):
-        res = subprocess.run([sys.executable, str(benchmarks / script), "--quick"], capture_output=True, text=True,
-                             timeout=600)
-        assert res.returncode == 0, res.stderr[-2000:]
-    footprint = json.loads((benchmarks / "results" / "export_c_footprint_quick.json").read_text())
+def test_export_benchmarks_run_quick(tmp_path, monkeypatch):
+    sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
+    import export_c_closed_loop
+    import export_c_footprint
+    import results_io
+
+    monkeypatch.setattr(results_io, "RESULTS", tmp_path)  # the tests write only to their own folder
+    export_c_footprint.main(quick=True)
+    export_c_closed_loop.main(quick=True)
+    footprint = json.loads((tmp_path / "export_c_footprint_quick.json").read_text())
     assert footprint["rows"]["daffttc, 625 rules"]["operations"]["exp"] == 20
-    closed = json.loads((benchmarks / "results" / "export_c_closed_loop_quick.json").read_text())
-    assert closed["largest"] <= TOLERANCE  # 1 s: within the default SMC's horizon too
+    rows = footprint["rows"]
+    assert rows["daffttc, 81 rules"]["state_bytes"] < rows["daffttc, 625 rules"]["state_bytes"]
+    closed = json.loads((tmp_path / "export_c_closed_loop_quick.json").read_text())
+    assert len(closed["rows"]) == 18 and closed["largest"] <= TOLERANCE  # 1 s: within the default SMC's horizon
