@@ -218,6 +218,11 @@ def show(
     sys.stdout.write(dump_scenario(sc))
 
 
+from .export.command import export_c  # noqa: E402  (the controller as C: fuzzyftc.export)
+
+app.command("export-c")(export_c)
+
+
 def main():
     """The console entry point: every command, with a last line of defence so that an input problem
     is one line and exit code 2, Ctrl-C exit code 130, and never a traceback."""
