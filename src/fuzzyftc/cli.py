@@ -173,6 +173,11 @@ def show(
     sys.stdout.write(dump_scenario(sc))
 
 
+from .explore.command import register as register_explore  # noqa: E402  (it uses the helpers above)
+
+register_explore(app)
+
+
 def main():
     app()
 

@@ -178,13 +178,27 @@ def load_scenario(name_or_path: str | Path, overrides: Iterable[str] | Mapping[s
     ScenarioError
         For a missing file or preset, a TOML syntax error, an unknown key, or any invalid value.
     """
+    label, raw = read_scenario(name_or_path, overrides)
+    return validate_scenario(raw, label)
+
+
+def read_scenario(name_or_path: str | Path,
+                  overrides: Iterable[str] | Mapping[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+    """``(label, raw)``: a preset or TOML file as a mapping with the overrides applied, not yet
+    validated (what :func:`load_scenario` validates; an editor keeps it to change it further).
+
+    Raises
+    ------
+    ScenarioError
+        For a missing file or preset, a TOML syntax error or an override into a value.
+    """
     label, text = _read_source(name_or_path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{label}: TOML syntax error: {exc}") from None
     apply_overrides(raw, parse_overrides(overrides), label)
-    return validate_scenario(raw, label)
+    return label, raw
 
 
 def apply_overrides(raw: dict, overrides: Mapping[str, Any], label: str = "scenario") -> dict:

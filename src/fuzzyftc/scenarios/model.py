@@ -123,6 +123,20 @@ class MeasurementNoiseConfig(Section):
     clip: Positive | None = Field(None, description="clip the draws to mean +- clip")
 
 
+#: The fields beyond ``target``, ``start`` and ``end`` that each kind of actuator fault takes:
+#: ``kind: (allowed, required)``.
+ACTUATOR_FAULT_FIELDS = {
+    "generic": ({"rho", "ubar"}, set()),
+    "bias": ({"value"}, {"value"}),
+    "lock_in_place": ({"value"}, {"value"}),  # Table 1: "Lock in place, also called Bias"
+    "drift": ({"rate", "origin"}, {"rate"}),
+    "loss_of_accuracy": ({"ubar"}, {"ubar"}),
+    "loss_of_effectiveness": ({"rho"}, {"rho"}),
+    "total_loss": (set(), set()),
+    "stuck": (set(), set()),
+}
+
+
 class ActuatorFaultConfig(Section):
     """One ``[[faults]]`` table: an actuator fault of Table 1 (see :mod:`fuzzyftc.faults.actuator`)."""
 
@@ -138,20 +152,9 @@ class ActuatorFaultConfig(Section):
                                                              "the states and inputs")
     ubar: NumberOrExpression | None = Field(None, description="additive term: a number or an expression")
 
-    _FIELDS = {
-        "generic": ({"rho", "ubar"}, set()),
-        "bias": ({"value"}, {"value"}),
-        "lock_in_place": ({"value"}, {"value"}),  # Table 1: "Lock in place, also called Bias"
-        "drift": ({"rate", "origin"}, {"rate"}),
-        "loss_of_accuracy": ({"ubar"}, {"ubar"}),
-        "loss_of_effectiveness": ({"rho"}, {"rho"}),
-        "total_loss": (set(), set()),
-        "stuck": (set(), set()),
-    }
-
     @model_validator(mode="after")
     def _fields_of_kind(self):
-        allowed, required = self._FIELDS[self.kind]
+        allowed, required = ACTUATOR_FAULT_FIELDS[self.kind]
         for key in ("value", "rate", "rho", "ubar"):
             if getattr(self, key) is not None and key not in allowed:
                 raise ValueError(f"{key} is not a field of a {self.kind!r} fault (its fields: "

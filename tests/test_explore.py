@@ -1,0 +1,304 @@
+"""`fuzzyftc explore`: controls from the schema, the drawn data, and the app in headless Chromium.
+
+The browser tests start `fuzzyftc explore paper-case3 --port 0 --no-browser` (the README's
+command) and drive it with Playwright; the functions that drive the page are shared with
+benchmarks/explore_latency.py.
+"""
+
+import json
+import math
+import statistics
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import param
+import pytest
+from playwright.sync_api import sync_playwright
+from typer.testing import CliRunner
+
+import fuzzyftc
+from fuzzyftc.cli import app
+from fuzzyftc.controllers import SWITCHING, controller_kinds, get_controller
+from fuzzyftc.explore.app import Explorer, message_key
+from fuzzyftc.explore.controls import NumberSlider, field_kind, read_text, slider_bounds, toml_text
+from fuzzyftc.explore.figures import envelope, run_columns
+from fuzzyftc.metrics import to_json_ready
+from fuzzyftc.scenarios import model
+from fuzzyftc.scenarios.loader import parse_overrides, read_scenario
+
+sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
+import explore_latency as driver  # noqa: E402
+
+SECTIONS = [model.PlantConfig, model.ReferenceConfig, model.FuzzyConfig, model.FilterConfig, model.ActuatorConfig,
+            model.DisturbanceConfig, model.MeasurementNoiseConfig, model.ActuatorFaultConfig,
+            model.SensorFaultConfig, model.SimConfig, model.MetricsConfig]
+
+
+# -- controls from the schema (no browser) --------------------------------------------------------
+def test_every_field_shows_a_value_that_reads_back_as_the_cli_reads_it():
+    """For every field of every section and controller: the text a control shows for the field's
+    default reads back to the default, exactly as `--set KEY=VALUE` reads that text."""
+    configs = SECTIONS + [get_controller(kind).Config for kind in controller_kinds()]
+    checked = 0
+    for config in configs:
+        for name, info in config.model_fields.items():
+            default = info.get_default(call_default_factory=True)
+            if default is None or default.__class__.__name__ == "PydanticUndefinedType":
+                continue
+            kind = field_kind(info, default)
+            if kind in ("toml", "expression"):
+                text = toml_text(default)
+                assert read_text(kind, text) == default, (config.__name__, name, text)
+                assert parse_overrides([f"k={text}"])["k"] == default, (config.__name__, name)
+                checked += 1
+    assert checked >= 15
+    assert toml_text({"spring_form": "paper", "g": 9.81}) == '{spring_form = "paper", g = 9.81}'
+    assert read_text("toml", "") is None and read_text("text", "") == ""
+
+
+def test_widgets_follow_the_annotations():
+    _, raw = read_scenario("paper-case3")
+    explorer = Explorer(raw, compare=None)
+    controls = {key: control for (target, key), control in explorer.controls.items() if target == "A"}
+    robust = controls["controller.robust_term"].widget
+    assert list(robust.options) == list(SWITCHING) and robust.value == "sign"  # a Literal: its choices
+    assert list(controls["controller.kind"].widget.options) == controller_kinds()  # the registry
+    assert isinstance(controls["controller.gamma"].widget, NumberSlider)
+    assert controls["controller.gamma"].widget.start > 0  # Positive
+    assert controls["controller.leakage_gain"].widget.start == 0  # NonNegative
+    assert controls["faults.0.value"].widget.start < 0 < controls["faults.0.value"].widget.end  # Real
+    assert controls["faults.0.value"].widget.value == 3.0  # Table 6's bias
+    assert controls["faults.2.ubar"].kind == "expression"
+    assert controls["faults.2.ubar"].widget.value == "(4 + x11)*cos(2*t) - (2 + x12)*sin(2*t)"
+    assert controls["controller.K"].widget.value == "[0.5625, 1.5]"  # a list: its TOML
+    assert controls["filter.order"].kind == "integer"
+    # a bias fault shows the bias's fields only (ACTUATOR_FAULT_FIELDS), a drift the drift's
+    assert {k for k in controls if k.startswith("faults.0.")} == {f"faults.0.{n}" for n in
+                                                                 ("kind", "target", "start", "end", "value")}
+    assert {k for k in controls if k.startswith("faults.1.")} >= {"faults.1.rate", "faults.1.origin"}
+    # the resolved default of a key the file leaves out: the fault time is the earliest onset
+    assert controls["metrics.fault_time"].widget.value == 5.0
+    start, end, step = slider_bounds(0.01, model.SimConfig.model_fields["dt"].metadata)
+    assert start == step > 0 and end == pytest.approx(0.02) and step == pytest.approx(1e-4)
+
+
+def _release(slider, value):
+    """What the browser sends when a slider is released at ``value``."""
+    with param.parameterized.edit_constant(slider):
+        slider.value_throttled = value
+
+
+def test_edits_are_validated_by_the_schema_and_kinds_bring_their_fields():
+    _, raw = read_scenario("paper-case3")
+    explorer = Explorer(raw, compare=None)
+    control = explorer.controls[("A", "faults.2.ubar")]
+    control.widget.value_input = "(4 + x11)*cos(2*t) - __import__('os')"  # typed, not committed
+    assert "faults[2].ubar" in control.message.object and "not allowed" in control.message.object
+    assert explorer.raw["faults"][2]["ubar"] == raw["faults"][2]["ubar"]  # typing alone changes nothing
+    control.widget.value_input = "(4 + x11)*cos(2*t)"
+    assert control.message.object == ""
+    _release(explorer.controls[("A", "sim.dt")].widget, 0.03)  # 20 s is not a multiple of 0.03 s
+    assert explorer.valid["A"] is None
+    assert "sim.T = 20.0 is not a multiple of sim.dt = 0.03" in explorer.slots[("A", "sim")].message.object
+    _release(explorer.controls[("A", "sim.dt")].widget, 0.02)
+    assert explorer.valid["A"] is not None and explorer.valid["A"].sim.dt == 0.02
+    # controller.kind: a fresh section of that kind, with that kind's controls
+    explorer.controls[("A", "controller.kind")].widget.value = "smc"
+    keys = {k for (t, k) in explorer.controls if t == "A" and k.startswith("controller.")}
+    assert keys == {f"controller.{name}" for name in get_controller("smc").Config.model_fields}
+    assert explorer.valid["A"].controller.kind == "smc" and explorer.raw["controller"] == {"kind": "smc"}
+    # a fault's kind: the fields of that kind, and the schema's message for the one it needs
+    explorer.controls[("A", "faults.0.kind")].widget.value = "drift"
+    assert explorer.raw["faults"][0] == {"kind": "drift", "target": "all", "start": 5.0}
+    assert "a 'drift' fault needs 'rate'" in explorer.slots[("A", "faults.0")].message.object
+    explorer.controls[("A", "faults.0.rate")].widget.value = "0.25"
+    assert explorer.valid["A"].faults[0].rate == 0.25 and explorer.slots[("A", "faults.0")].message.object == ""
+    assert message_key("faults[0].rho = 'x': ...") == "faults.0.rho"
+
+
+def test_envelope_keeps_every_extreme_and_short_runs_whole():
+    t = np.arange(20001) * 0.01
+    rng = np.random.default_rng(3)
+    y = np.sin(t) + 0.1 * rng.standard_normal(t.size)
+    y[12345] = 7.0  # one spike
+    t_out, columns = envelope(t, {"y": y}, max_points=1000)
+    assert t_out.size <= 1000 and columns["y"].size == t_out.size
+    assert columns["y"].max() == 7.0 and columns["y"].min() == y[: t_out.size // 2 * 40].min()
+    assert np.all(np.diff(t_out) >= 0)
+    short_t, short = envelope(t[:500], {"y": y[:500]}, max_points=1000)
+    assert short_t is not None and np.array_equal(short["y"], y[:500])
+
+
+# -- the app in headless Chromium ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def explorer_url():
+    process, url = driver.start_explorer("paper-case3")
+    yield url
+    process.terminate()
+    process.wait(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_playwright() as playwright:
+        chromium = playwright.chromium.launch(executable_path=driver.CHROMIUM, args=driver.CHROMIUM_ARGS)
+        yield chromium
+        chromium.close()
+
+
+def _metrics_table(page) -> dict[str, list[str]]:
+    rows = page.locator(".explore-metrics table tbody tr")
+    rows.first.wait_for()
+    return {cells[0]: cells[1:] for cells in rows.evaluate_all(
+        "rows => rows.map(r => Array.from(r.children).map(c => c.innerText.trim()))")}
+
+
+def _flat_metrics(result) -> dict[str, object]:
+    frame = fuzzyftc.metrics_frame([result]).drop(columns="scenario")
+    return frame.iloc[0].to_dict()
+
+
+def _assert_table_matches(table, column, result):
+    for key, value in _flat_metrics(result).items():
+        shown = table[key][column]
+        if isinstance(value, bool) or value is None:
+            assert shown == {True: "yes", False: "no", None: "—"}[value], key
+        elif math.isinf(value):
+            assert shown == "inf", key
+        else:
+            assert float(shown) == pytest.approx(value, rel=1e-5, abs=1e-12), key
+
+
+def _wait_for_new_data(page, before):
+    page.wait_for_function(
+        "(before) => { const d = Bokeh.documents[Bokeh.documents.length - 1];"
+        " const y = d.get_model_by_name('trace-A').data.y1; return y.length && y[y.length - 1] !== before; }",
+        arg=before, timeout=60_000)
+    page.wait_for_timeout(300)  # the metrics table and run B come in the same message; let it render
+
+
+def _set_number(page, key, value):
+    """Type ``value`` into the editable box of the slider of ``key`` and commit it."""
+    box = page.locator(f".explore-a-{key.replace('.', '-')} input").first
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def test_slider_redraws_the_plots_and_metrics_as_simulate_gives_them(browser, explorer_url):
+    page = driver.open_explorer(browser, explorer_url)
+    base = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3"))
+    assert np.array_equal(driver.source_column(page, "trace-A", "y1"), base.x[:, 0])
+    before = _metrics_table(page)
+    _assert_table_matches(before, 0, base)
+
+    y1_before = driver.source_column(page, "trace-A", "y1")[-1]
+    driver.drag_slider(page, driver.SLIDER, 40)
+    _wait_for_new_data(page, y1_before)
+    bias = float(page.locator(f"{driver.SLIDER} input").first.input_value())
+    assert bias != 3.0
+    expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.0.value": bias}))
+    expected_b = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.0.value": bias,
+                                                                          "controller.kind": "pid"}))
+    for column, values in run_columns(expected).items():
+        assert np.array_equal(driver.source_column(page, "trace-A", column), values), column
+    for column, values in run_columns(expected_b).items():
+        assert np.array_equal(driver.source_column(page, "trace-B", column), values), column
+    after = _metrics_table(page)
+    assert after["y1.rmse"] != before["y1.rmse"]
+    _assert_table_matches(after, 0, expected)
+    _assert_table_matches(after, 1, expected_b)
+    page.close()
+
+
+def test_an_invalid_expression_shows_the_schemas_message(browser, explorer_url):
+    page = driver.open_explorer(browser, explorer_url)
+    y1 = driver.source_column(page, "trace-A", "y1")
+    box = page.locator(".explore-a-faults-2-ubar input").first
+    box.fill("(4 + x11)*cos(2*t) - __import__('os')")
+    message = page.locator(".explore-message-faults-2-ubar")
+    shown = message.get_by_text("is not allowed")  # as it is typed, before Enter
+    shown.wait_for(timeout=10_000)
+    assert "faults[2].ubar" in shown.inner_text() and "'__import__'" in shown.inner_text()
+    box.press("Enter")
+    page.locator(".explore-status").get_by_text("the scenario as edited is invalid").wait_for(timeout=10_000)
+    assert driver.source_column(page, "trace-A", "y1") == y1  # the plots keep the last valid scenario
+    box.fill("(4 + x11)*cos(2*t)")
+    box.press("Enter")
+    _wait_for_new_data(page, y1[-1])
+    assert not message.is_visible()
+    expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.2.ubar": "(4 + x11)*cos(2*t)"}))
+    assert np.array_equal(driver.source_column(page, "trace-A", "y1"), expected.x[:, 0])
+    page.close()
+
+
+def test_exports_rerun_to_the_same_metrics(browser, explorer_url, tmp_path):
+    page = driver.open_explorer(browser, explorer_url)
+    before = driver.source_column(page, "trace-A", "y1")[-1]
+    _set_number(page, "controller.gamma", 3.5)
+    _wait_for_new_data(page, before)
+    table = _metrics_table(page)
+    files = {}
+    for what in ("toml", "csv", "png"):
+        with page.expect_download() as download:
+            page.locator(f".explore-export-{what} button").click()
+        files[what] = tmp_path / download.value.suggested_filename
+        download.value.save_as(files[what])
+    assert files["toml"].name == "paper-case3-A.toml"
+    assert tomllib.loads(files["toml"].read_text())["controller"]["gamma"] == 3.5
+    out = tmp_path / "rerun"
+    res = CliRunner().invoke(app, ["run", str(files["toml"]), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    rerun = json.loads((out / "metrics.json").read_text())
+    expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"controller.gamma": 3.5}))
+    assert rerun == json.loads(json.dumps(to_json_ready(expected.metrics())))  # the same run, bit for bit
+    _assert_table_matches(table, 0, expected)
+    frame = pd.read_csv(files["csv"])
+    assert np.array_equal(frame["x11"].to_numpy(), expected.x[:, 0])  # CSV floats round-trip exactly
+    assert files["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and files["png"].stat().st_size > 20_000
+    page.close()
+
+
+def test_two_tabs_keep_their_own_scenarios(browser, explorer_url):
+    first = driver.open_explorer(browser, explorer_url)
+    second = driver.open_explorer(browser, explorer_url)
+    y1_first, y1_second = (driver.source_column(p, "trace-A", "y1")[-1] for p in (first, second))
+    _set_number(first, "faults.0.value", 1.0)
+    _wait_for_new_data(first, y1_first)
+    _set_number(second, "faults.0.value", 5.0)
+    _wait_for_new_data(second, y1_second)
+    first.wait_for_timeout(300)
+    for page, bias in ((first, 1.0), (second, 5.0)):
+        expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.0.value": bias}))
+        assert np.array_equal(driver.source_column(page, "trace-A", "y1"), expected.x[:, 0]), bias
+        assert page.locator(f"{driver.SLIDER} input").first.input_value() in (str(bias), f"{bias:g}")
+    first.close()
+    second.close()
+
+
+def test_a_long_run_shows_progress_and_can_be_cancelled(browser, explorer_url):
+    page = driver.open_explorer(browser, explorer_url)
+    _set_number(page, "sim.T", 20000)  # 2,000,000 steps
+    progress = page.locator("progress.explore-progress")
+    progress.wait_for(state="visible", timeout=20_000)
+    page.locator(".explore-status").get_by_text("running").wait_for(timeout=10_000)
+    for _ in range(200):  # until the loop has computed some samples (drawing the noise comes first)
+        if float(progress.get_attribute("value") or 0) > 0:
+            break
+        page.wait_for_timeout(100)
+    page.locator(".explore-cancel button").click()
+    page.locator(".explore-status").get_by_text("B (pid): cancelled at t =").wait_for(timeout=20_000)
+    t = driver.source_column(page, "trace-B", "t")  # (run A, DAFFTTC on Table 6's drift, diverges at 92 s)
+    assert 100 < t[-1] < 20000
+    page.close()
+
+
+def test_update_latency_is_measured_and_printed(browser, explorer_url):
+    page = driver.open_explorer(browser, explorer_url)
+    latencies = driver.measure_latency(page, repeats=6)
+    print(f"\nexplore latency, slider release -> redrawn plots (paper-case3, runs A and B): "
+          f"{', '.join(f'{v:.0f}' for v in latencies)} ms; median {statistics.median(latencies):.0f} ms")
+    assert len(latencies) == 6 and all(v > 0 for v in latencies)
+    page.close()
