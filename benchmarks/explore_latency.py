@@ -78,6 +78,11 @@ def open_explorer(browser, url: str):
     return page
 
 
+def open_section(page, title: str) -> None:
+    """Open the sidebar's tab ``title`` ("faults", "controller A", "sim", ...)."""
+    page.locator(".explore-sidebar .bk-tab").filter(has_text=re.compile(f"^{re.escape(title)}$")).click()
+
+
 def source_column(page, source: str, column: str) -> list[float]:
     """A column of one of the page's data sources (``trace-A``, ``trace-B``, ``trace-reference``)."""
     return page.evaluate(

@@ -237,11 +237,12 @@ def test_an_invalid_expression_shows_the_schemas_message(browser, explorer_url):
 def test_exports_rerun_to_the_same_metrics(browser, explorer_url, tmp_path):
     page = driver.open_explorer(browser, explorer_url)
     before = driver.source_column(page, "trace-A", "y1")[-1]
+    driver.open_section(page, "controller A")
     _set_number(page, "controller.gamma", 3.5)
     _wait_for_new_data(page, before)
     table = _metrics_table(page)
     files = {}
-    for what in ("toml", "csv", "png"):
+    for what in ("toml", "csv", "parquet", "png"):
         with page.expect_download() as download:
             page.locator(f".explore-export-{what} button").click()
         files[what] = tmp_path / download.value.suggested_filename
@@ -257,6 +258,7 @@ def test_exports_rerun_to_the_same_metrics(browser, explorer_url, tmp_path):
     _assert_table_matches(table, 0, expected)
     frame = pd.read_csv(files["csv"])
     assert np.array_equal(frame["x11"].to_numpy(), expected.x[:, 0])  # CSV floats round-trip exactly
+    pd.testing.assert_frame_equal(pd.read_parquet(files["parquet"]), expected.to_pandas())
     assert files["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and files["png"].stat().st_size > 20_000
     page.close()
 
@@ -280,6 +282,7 @@ def test_two_tabs_keep_their_own_scenarios(browser, explorer_url):
 
 def test_a_long_run_shows_progress_and_can_be_cancelled(browser, explorer_url):
     page = driver.open_explorer(browser, explorer_url)
+    driver.open_section(page, "sim")
     _set_number(page, "sim.T", 20000)  # 2,000,000 steps
     progress = page.locator("progress.explore-progress")
     progress.wait_for(state="visible", timeout=20_000)

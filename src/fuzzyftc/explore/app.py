@@ -14,6 +14,8 @@ metrics table and what the export buttons write.
 from __future__ import annotations
 
 import copy
+import functools
+import html
 import io
 import math
 import os
@@ -24,7 +26,9 @@ from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any, get_args, get_origin
 
+import pandas  # noqa: F401  (metrics_frame's; imported here, not at the first run's metrics)
 import panel as pn
+from bokeh.models import Div
 from pydantic import BaseModel
 
 from ..controllers import controller_kinds, get_controller
@@ -47,8 +51,16 @@ NEW_ITEMS = {"faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 
 KIND_FIELDS = {ActuatorFaultConfig: ACTUATOR_FAULT_FIELDS}
 #: Steps a run may have here: the loop draws the disturbance of every step before it starts.
 MAX_STEPS = 10_000_000
+#: Runs of at most this many steps run while the edit's callback waits (a few milliseconds,
+#: and no hand-over between threads); longer ones run on worker threads with progress and cancel.
+INLINE_STEPS = 20_000
 #: Samples a run keeps; a longer run logs every d-th sample (its metrics still use every one).
 KEPT_SAMPLES = 200_000
+METRICS_CSS = """
+table { border-collapse: collapse; width: 100%; }
+th, td { padding: 2px 10px; text-align: right; border-bottom: 1px solid #eee; font-variant-numeric: tabular-nums; }
+thead th { border-bottom: 1px solid #999; }
+"""
 _KEY = re.compile(r"([A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\[\d+\])*)")
 
 _pool: ThreadPoolExecutor | None = None
@@ -112,6 +124,17 @@ def _format_metric(value: Any) -> str:
     return str(value)
 
 
+def _guarded(method):
+    """An edit's handler that reports what it raised instead of leaving the tab half updated."""
+    @functools.wraps(method)
+    def handler(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except Exception as exc:  # nothing an edit does may take the tab down
+            self.general.set_message(f"internal error while applying the edit: {type(exc).__name__}: {exc}")
+    return handler
+
+
 class Explorer:
     """The explorer of one browser tab.
 
@@ -137,25 +160,30 @@ class Explorer:
         self.slots: dict[tuple[str, str], MessageSlot] = {}
         self._running: dict[str, RunControl] = {}
         self._results_in: dict[str, Any] = {}
+        self.failures: dict[str, str] = {}  # runs that raised, by label
         self._generation = 0
         self._doc = pn.state.curdoc
 
         self.compare = pn.widgets.Checkbox(label="compare with a second controller (B)", value=compare is not None,
                                            css_classes=["explore-compare"])
         self.compare.param.watch(lambda event: self._refresh(), "value")
-        self.status = pn.pane.HTML("", css_classes=["explore-status"], sizing_mode="stretch_width",
-                                   styles={"font-size": "13px"})
-        self.general = message_pane("general")
+        # the status and the metrics change at every run: Bokeh Divs, whose text changes cost the
+        # server nothing (a Panel pane's update walks the whole document's models, ~0.1 s here)
+        self.status = Div(text="", css_classes=["explore-status"], sizing_mode="stretch_width",
+                          styles={"font-size": "13px"})
+        self.general = MessageSlot("A", "general", message_pane("general"), pn.Column(sizing_mode="stretch_width"))
         self.progress = pn.indicators.Progress(value=0, max=1000, width=220, visible=False,
                                                css_classes=["explore-progress"])
         self.cancel = pn.widgets.Button(label="cancel the run", color="warning", disabled=True, width=140,
                                         css_classes=["explore-cancel"])
         self.cancel.on_click(lambda event: self.cancel_runs())
         self._poll = pn.state.add_periodic_callback(self._show_progress, period=200, start=False)
-        self.metrics = pn.pane.DataFrame(None, css_classes=["explore-metrics"], sizing_mode="stretch_width",
-                                         max_height=420, styles={"overflow-y": "auto", "font-size": "12px"})
+        self.metrics = Div(text="", css_classes=["explore-metrics"], sizing_mode="stretch_width",
+                           styles={"font-size": "12px", "overflow-y": "auto", "max-height": "420px"},
+                           stylesheets=[METRICS_CSS])
         self.export_run = pn.widgets.RadioButtonGroup(label="export run", options=list(RUNS), value="A",
                                                       css_classes=["explore-export-run"])
+        self.export_run.param.watch(self._name_exports, "value")
         self.downloads = {
             what: pn.widgets.FileDownload(callback=partial(self._export, what), filename=f"scenario.{what}",
                                           label=label, embed=False, css_classes=[f"explore-export-{what}"],
@@ -200,9 +228,9 @@ class Explorer:
         return layouts
 
     def _slot(self, target: str, key: str):
-        slot = MessageSlot(target, key, message_pane(key))
+        slot = MessageSlot(target, key, message_pane(key), pn.Column(sizing_mode="stretch_width", margin=0))
         self.slots[(target, key)] = slot
-        return slot.message
+        return slot.holder
 
     def _forget(self, target: str, prefix: str) -> None:
         for registry in (self.controls, self.slots):
@@ -210,37 +238,33 @@ class Explorer:
                 del registry[entry]
 
     def _build_sections(self) -> list:
+        """``(title, layout)`` of every section, in schema order after ``OPEN_SECTIONS``."""
         fields = Scenario.model_fields
         order = [n for n in OPEN_SECTIONS if n in fields] + [n for n in fields if n not in OPEN_SECTIONS]
-        cards, scalars = [], []
+        sections, scalars = [], []
         self._sections: dict[tuple[str, str], Any] = {}
         for name in order:
-            info = fields[name]
-            annotation = info.annotation
+            annotation = fields[name].annotation
             if name == "controller":
-                cards.append(self._section_card("A", "controller", "controller A", collapsed=False))
-                cards.append(self._section_card("B", "controller", "controller B", collapsed=False,
-                                                header=[self.compare]))
-            elif get_origin(annotation) is list and _is_model(get_args(annotation)[0]):
-                cards.append(self._section_card("A", name, name, collapsed=name not in OPEN_SECTIONS))
-            elif _is_model(annotation):
-                cards.append(self._section_card("A", name, name, collapsed=name not in OPEN_SECTIONS))
+                sections.append(self._section("A", "controller", "controller A"))
+                sections.append(self._section("B", "controller", "controller B", header=[self.compare]))
+            elif _is_model(annotation) or (get_origin(annotation) is list and _is_model(get_args(annotation)[0])):
+                sections.append(self._section("A", name, name))
             else:
                 scalars.append(name)
         self._scalar_names = scalars
-        cards.append(self._section_card("A", "", "scenario", collapsed=True))
-        return cards
+        sections.append(self._section("A", "", "scenario"))
+        return sections
 
-    def _section_card(self, target: str, key: str, title: str, collapsed: bool, header=()):
+    def _section(self, target: str, key: str, title: str, header=()):
         body = pn.Column(sizing_mode="stretch_width", margin=0)
         self._sections[(target, key)] = body
         self._fill_section(target, key)
         about = _about(key)
         items = [*header, pn.pane.Markdown(about, styles={"font-size": "12px", "color": "#555"}, margin=(0, 10))
                  if about else None, body]
-        return pn.Card(*[item for item in items if item is not None], title=title, collapsed=collapsed,
-                       sizing_mode="stretch_width", css_classes=[f"explore-section-{target.lower()}-{key or 'scenario'}"],
-                       margin=(4, 2))
+        return title, pn.Column(*[item for item in items if item is not None], sizing_mode="stretch_width",
+                                css_classes=[f"explore-section-{target.lower()}-{key or 'scenario'}"], margin=0)
 
     def _fill_section(self, target: str, key: str) -> None:
         """(Re)build the controls of one section from the schema and the current values."""
@@ -272,10 +296,12 @@ class Explorer:
             remove = pn.widgets.Button(label="remove", color="light", width=80, margin=(2, 10),
                                        css_classes=[f"explore-remove-{key}-{index}"])
             remove.on_click(partial(self._remove_item, key, index))
-            card = pn.Card(self._slot("A", prefix), *self._controls_of("A", prefix, model, _item_fields(model, kind)),
-                           remove, title=f"{key}[{index}]" + (f": {kind}" if kind else ""), collapsed=False,
-                           sizing_mode="stretch_width", margin=(2, 4), css_classes=[f"explore-item-{key}-{index}"])
-            out.append(card)
+            title = pn.pane.HTML(f"<b>{key}[{index}]</b>" + (f": {kind}" if kind else ""), margin=(6, 10, 0, 10))
+            out.append(pn.Column(title, self._slot("A", prefix),
+                                 *self._controls_of("A", prefix, model, _item_fields(model, kind)), remove,
+                                 sizing_mode="stretch_width", margin=(4, 4),
+                                 styles={"border": "1px solid #ddd", "border-radius": "4px"},
+                                 css_classes=[f"explore-item-{key}-{index}"]))
         add = pn.widgets.Button(label=f"add to {key}", color="light", margin=(4, 10),
                                 css_classes=[f"explore-add-{key}"])
         add.on_click(partial(self._add_item, key))
@@ -289,6 +315,7 @@ class Explorer:
             return self.raw
         return {**self.raw, "controller": self.raw_b.get("controller", {})}
 
+    @_guarded
     def _committed(self, control: FieldControl, value: Any) -> None:
         target, key = control.target, control.key
         raw = self.raw if target == "A" else self.raw_b
@@ -314,6 +341,7 @@ class Explorer:
         keep = _item_fields(model, kind)
         self.raw[key][index] = {name: value for name, value in item.items() if name in keep}
 
+    @_guarded
     def _typed(self, control: FieldControl, value: Any) -> None:
         """Check a text box as it is typed: the schema's messages for the scenario with it."""
         raw = copy.deepcopy(self._candidate(control.target))
@@ -322,12 +350,14 @@ class Explorer:
             problems = self._problems(raw)[1]
         except ScenarioError as exc:
             problems = [str(exc)]
-        self._route_target(control.target, problems)
+        self._route((control.target, problems))
 
+    @_guarded
     def _add_item(self, key: str, event=None) -> None:
         self.raw.setdefault(key, []).append(copy.deepcopy(NEW_ITEMS.get(key, {})))
         self._refresh(rebuild=("A", key))
 
+    @_guarded
     def _remove_item(self, key: str, index: int, event=None) -> None:
         del self.raw[key][index]
         self._refresh(rebuild=("A", key))
@@ -355,30 +385,38 @@ class Explorer:
             if scenario is not None:
                 self.resolved[label] = scenario_to_dict(scenario)
 
-    def _route_target(self, target: str, lines: list[str]) -> None:
-        """Put each message beside the control or section whose key it names."""
+    def _route_target(self, target: str, lines: list[str]) -> list[str]:
+        """Put each message beside the control or section whose key it names; returns the
+        messages that concern ``target`` (B's sections other than its controller are A's)."""
         registry = {key: item for (t, key), item in [*self.slots.items(), *self.controls.items()] if t == target}
         placed: dict[str, list[str]] = defaultdict(list)
-        general = []
+        concerned = []
         for line in lines:
             text = line.removeprefix(f"{LABEL}: ")
             key = message_key(text)
             if target == "B" and not key.startswith("controller"):
-                continue  # B's other sections are A's, and their messages stand there
+                continue
+            concerned.append(text)
             matches = [k for k in registry if key == k or key.startswith(k + ".")]
             if matches:
                 placed[max(matches, key=len)].append(text)
-            else:
-                general.append(text)
         for key, item in registry.items():
             item.set_message("\n".join(placed.get(key, [])))
-        if target == "A":
-            self.general.object = "\n".join(general)
-            self.general.visible = bool(general)
+        return concerned
 
-    def _route(self) -> None:
+    def _route(self, typed: tuple[str, list[str]] | None = None) -> None:
+        """Place every run's messages, and list them all above the plots (a section's tab may be
+        closed); ``typed``: ``(target, messages)`` of a text box being typed in."""
+        summary = []
         for label in RUNS:
-            self._route_target(label, self.problems[label])
+            lines = typed[1] if typed is not None and typed[0] == label else self.problems[label]
+            if typed is None or typed[0] == label:
+                lines = self._route_target(label, lines)
+            else:
+                lines = [line.removeprefix(f"{LABEL}: ") for line in lines]
+            summary += [f"{label}: {line}" for line in lines
+                        if label == "A" or message_key(line).startswith("controller")]
+        self.general.set_message("\n".join(summary))
 
     def _sync(self) -> None:
         """Show the resolved value of every key the user has not set (a default that depends on
@@ -407,6 +445,9 @@ class Explorer:
             self.plot.object = self.figure.layout
             self.shown = dict.fromkeys(RUNS)
         self.figure.show_compare(self.compare.value)
+        if not self.compare.value:
+            self.export_run.value = "A"
+        self.export_run.options = list(RUNS) if self.compare.value else ["A"]
         stale = [label for label in RUNS if self.valid[label] is not None and self.valid[label] != self.shown[label]]
         if not self.compare.value and self.results["B"] is not None:
             self.results["B"], self.shown["B"] = None, None
@@ -422,6 +463,9 @@ class Explorer:
         self._generation += 1
         generation = self._generation
         self.cancel_runs()
+        if max(self.valid[label].sim.steps for label in labels) <= INLINE_STEPS:
+            self._complete(generation, self._run_now(labels))
+            return
         controls = {label: RunControl() for label in labels}
         self._running = controls
         results: dict[str, Any] = {}
@@ -447,9 +491,24 @@ class Explorer:
             scenario = self.valid[label]
             future = _workers().submit(run_scenario, scenario, controls[label])
             future.add_done_callback(partial(finished, label))
-        self.cancel.disabled = False
         if not self._poll.running:
             self._poll.start()
+
+    def _run_now(self, labels: list[str]) -> dict[str, Any]:
+        """Short runs, while the edit's callback waits: one on a worker thread, the last one here."""
+        futures = {label: _workers().submit(run_scenario, self.valid[label]) for label in labels[:-1]}
+        results: dict[str, Any] = {}
+        for label in labels[-1:]:
+            try:
+                results[label] = run_scenario(self.valid[label])
+            except Exception as exc:  # a run that failed is reported, and the tab goes on
+                results[label] = exc
+        for label, future in futures.items():
+            try:
+                results[label] = future.result()
+            except Exception as exc:
+                results[label] = exc
+        return results
 
     def cancel_runs(self) -> None:
         """Stop the runs in flight at their next look (their samples so far are drawn)."""
@@ -461,31 +520,38 @@ class Explorer:
             return
         done = self._results_in
         fraction = sum(1.0 if label in done else c.progress for label, c in self._running.items()) / len(self._running)
+        # shown only for a run still going at the first look: a short run changes nothing on the page
         self.progress.visible = True
+        self.cancel.disabled = False
         self.progress.value = int(1000 * fraction)
-        self.status.object = f"running {', '.join(self._running)}: {100 * fraction:.0f} %"
+        self.status.text = f"running {', '.join(self._running)}: {100 * fraction:.0f} %"
 
     def _finished(self, generation: int, results: dict[str, Any]) -> None:
+        """Runs on worker threads are done (called on the server's loop)."""
+        with pn.io.hold(self._doc):  # one message to the browser for all of it
+            self._complete(generation, results)
+
+    def _complete(self, generation: int, results: dict[str, Any]) -> None:
         if generation != self._generation:
             return  # superseded by a later edit
         self._running = {}
         if self._poll.running:
             self._poll.stop()
         self.progress.visible = False
-        self.cancel.disabled = True
+        self.cancel.disabled = True  # (unchanged values send nothing to the browser)
         try:
-            with pn.io.hold(self._doc):  # one message to the browser for all of it
-                self._draw(results)
+            self._draw(results)
         except Exception as exc:  # whatever went wrong drawing, the tab stays usable and says so
-            self.status.object = f"drawing the results failed: {type(exc).__name__}: {exc}"
+            self.status.text = f"drawing the results failed: {type(exc).__name__}: {exc}"
 
     def _draw(self, results: dict[str, Any]) -> None:
         for label, result in results.items():
             if isinstance(result, Exception):
                 self.results[label], self.shown[label] = None, None
-                self.problems[label] = [f"run {label} failed: {type(result).__name__}: {result}"]
+                self.failures[label] = f"{type(result).__name__}: {result}"
                 self.figure.show_run(label, None)
                 continue
+            self.failures.pop(label, None)
             self.results[label], self.shown[label] = result, result.scenario
             self.figure.show_run(label, result)
             if label == "A":
@@ -493,20 +559,30 @@ class Explorer:
                 self.figure.show_settings(result.scenario)
         self._show_metrics()
         self._show_status()
-        name = self.valid["A"].name if self.valid["A"] else "scenario"
+        self._name_exports()
+
+    def _name_exports(self, event=None) -> None:
+        label = self.export_run.value
+        result = self.results.get(label)
+        name = result.scenario.name if result is not None else "scenario"
+        suffix = {"csv": "-trajectory.csv", "parquet": "-trajectory.parquet", "png": ".png", "toml": ".toml"}
         for what, download in self.downloads.items():
-            suffix = {"csv": "-trajectory.csv", "parquet": "-trajectory.parquet", "png": ".png", "toml": ".toml"}
-            download.filename = f"{name}-{self.export_run.value}{suffix[what]}"
+            download.filename = f"{name}-{label}{suffix[what]}"
 
     def _show_metrics(self) -> None:
+        """The table of :func:`fuzzyftc.metrics_frame`: one row per metric, one column per run."""
         runs = {f"{label}: {r.scenario.controller.kind}": r for label, r in self.results.items() if r is not None}
         if not runs:
-            self.metrics.object = None
+            self.metrics.text = ""
             return
-        table = metrics_frame(list(runs.values())).drop(columns="scenario").T
-        table.columns = list(runs)
-        table.loc["outcome"] = [r.outcome for r in runs.values()]
-        self.metrics.object = table.map(_format_metric)
+        records = metrics_frame(list(runs.values())).drop(columns="scenario").to_dict("records")
+        head = "".join(f"<th>{html.escape(name)}</th>" for name in runs)
+        body = "".join(f"<tr><th>{html.escape(key)}</th>" + "".join(f"<td>{_format_metric(row[key])}</td>"
+                                                                     for row in records) + "</tr>"
+                       for key in records[0])
+        outcomes = "".join(f"<td>{r.outcome}</td>" for r in runs.values())
+        self.metrics.text = (f"<table><thead><tr><th></th>{head}</tr></thead>"
+                             f"<tbody>{body}<tr><th>outcome</th>{outcomes}</tr></tbody></table>")
 
     def _show_status(self) -> None:
         parts = []
@@ -514,7 +590,9 @@ class Explorer:
             if label == "B" and not self.compare.value:
                 continue
             result = self.results[label]
-            if self.problems[label]:
+            if label in self.failures:
+                parts.append(f"<b>{label}</b>: the run failed: {html.escape(self.failures[label])}")
+            elif self.problems[label]:
                 parts.append(f"<b>{label}</b>: the scenario as edited is invalid ({len(self.problems[label])} "
                              "problem(s), shown beside their keys); the plots show the last valid one")
             elif result is not None:
@@ -525,7 +603,7 @@ class Explorer:
                     outcome = f"diverged at t = {result.diverged_at:g} s"
                 kept = f", every {result.log_every}th sample kept" if result.log_every > 1 else ""
                 parts.append(f"<b>{label}</b> ({result.scenario.controller.kind}): {outcome}{kept}")
-        self.status.object = "; ".join(parts)
+        self.status.text = "; ".join(parts)
 
     # -- exports ---------------------------------------------------------------------------------
     def _export(self, what: str):
@@ -552,14 +630,16 @@ class Explorer:
     # -- the page ----------------------------------------------------------------------------------
     def view(self):
         """The tab's page: the sections on the left, status, plots, metrics and exports on the right."""
-        sidebar = pn.Column(*self.cards, width=430, styles={"overflow-y": "auto", "max-height": "calc(100vh - 16px)"},
-                            css_classes=["explore-sidebar"])
+        # a tab per section, rendered when opened: the browser then lays out one section, not all
+        sidebar = pn.Tabs(*self.cards, dynamic=True, tabs_location="left", width=500,
+                          styles={"overflow-y": "auto", "max-height": "calc(100vh - 16px)"},
+                          css_classes=["explore-sidebar"])
         header = pn.Row(pn.pane.Markdown("### fuzzyftc explore", margin=(0, 10)), self.progress, self.cancel,
                         sizing_mode="stretch_width")
         exports = pn.Row(pn.pane.Markdown("export run", margin=(8, 6)), self.export_run, *self.downloads.values(),
                          sizing_mode="stretch_width")
-        main = pn.Column(header, self.status, self.general, self.plot,
-                         pn.Card(self.metrics, title="metrics (SPEC 4; see fuzzyftc.metrics)", sizing_mode="stretch_width",
+        main = pn.Column(header, pn.pane.Bokeh(self.status, sizing_mode="stretch_width"), self.general.holder,
+                         self.plot, pn.Card(pn.pane.Bokeh(self.metrics, sizing_mode="stretch_width"), title="metrics (SPEC 4; see fuzzyftc.metrics)", sizing_mode="stretch_width",
                                  css_classes=["explore-metrics-card"]),
                          exports, sizing_mode="stretch_width")
         return pn.Row(sidebar, main, sizing_mode="stretch_width")

@@ -24,7 +24,11 @@ def register(app: typer.Typer) -> None:
         """Explore a scenario live in the browser: every key a control, the eight panels, two controllers."""
         from ..controllers import controller_kinds
         from ..scenarios.loader import read_scenario
-        from .server import serve, warm_up
+
+        try:
+            from .server import serve, warm_up
+        except ImportError as exc:
+            _fail(f"fuzzyftc explore needs Panel ({exc}): pip install 'fuzzyftc[explore]'", 1)
 
         _import_modules(module)
         _load(scenario, set_)  # bad input: its one-line message and exit code 2, before a server starts

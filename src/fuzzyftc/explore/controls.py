@@ -25,6 +25,7 @@ schema and shows the schema's message beside the control.
 
 from __future__ import annotations
 
+import html
 import math
 import re
 import types
@@ -145,15 +146,27 @@ def _round(value: float) -> float:
 
 @dataclass(eq=False)
 class MessageSlot:
-    """Where the messages for a key go: beside a section or a list item (``faults.0``)."""
+    """Where the messages for a key go: beside a section or a list item (``faults.0``).
+
+    The message pane joins ``holder`` only while it has something to say: the page then holds
+    no hidden panes (each costs the browser's style and layout work at every redraw).
+    """
 
     target: str
     key: str
     message: Any
+    holder: Any
 
     def set_message(self, text: str) -> None:
+        text = html.escape(text, quote=False)  # an expression may hold < or &
+        if text == self.message.object:
+            return
         self.message.object = text
-        self.message.visible = bool(text)
+        shown = any(item is self.message for item in self.holder.objects)
+        if text and not shown:
+            self.holder.append(self.message)
+        elif not text and shown:
+            self.holder.remove(self.message)
 
 
 @dataclass(eq=False)
@@ -178,8 +191,12 @@ class FieldControl:
     kind: Kind
     widget: Any
     message: Any
-    layout: Any
+    holder: Any
     _quiet: bool = field(default=False, repr=False)
+
+    @property
+    def layout(self):
+        return self.holder
 
     set_message = MessageSlot.set_message
 
@@ -204,10 +221,10 @@ class FieldControl:
 
 
 def message_pane(key: str) -> Any:
-    """An (initially hidden) message for ``key``."""
+    """The pane of the messages for ``key``."""
     css = "explore-message-" + key.replace(".", "-")
-    return pn.pane.HTML("", styles=MESSAGE_STYLE, css_classes=["explore-message", css], visible=False,
-                        margin=(0, 10, 4, 10), sizing_mode="stretch_width")
+    return pn.pane.HTML("", styles=MESSAGE_STYLE, css_classes=["explore-message", css], margin=(0, 10, 4, 10),
+                        sizing_mode="stretch_width")
 
 
 def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
@@ -245,7 +262,7 @@ def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
     if kind == "number" and description:
         shown = pn.Row(widget, pn.widgets.TooltipIcon(value=description, margin=(20, 4, 0, 0)),
                        sizing_mode="stretch_width", margin=0)
-    control = FieldControl(target, key, kind, widget, message, pn.Column(shown, message, sizing_mode="stretch_width",
+    control = FieldControl(target, key, kind, widget, message, pn.Column(shown, sizing_mode="stretch_width",
                                                                          margin=0))
 
     def committed(event):
