@@ -106,10 +106,10 @@ def test_edits_are_validated_by_the_schema_and_kinds_bring_their_fields():
     _release(explorer.controls[("A", "sim.dt")].widget, 0.02)
     assert explorer.valid["A"] is not None and explorer.valid["A"].sim.dt == 0.02
     # controller.kind: a fresh section of that kind, with that kind's controls
-    explorer.controls[("A", "controller.kind")].widget.value = "smc"
+    explorer.controls[("A", "controller.kind")].widget.value = "pid"
     keys = {k for (t, k) in explorer.controls if t == "A" and k.startswith("controller.")}
-    assert keys == {f"controller.{name}" for name in get_controller("smc").Config.model_fields}
-    assert explorer.valid["A"].controller.kind == "smc" and explorer.raw["controller"] == {"kind": "smc"}
+    assert keys == {f"controller.{name}" for name in get_controller("pid").Config.model_fields}
+    assert explorer.valid["A"].controller.kind == "pid" and explorer.raw["controller"] == {"kind": "pid"}
     # a fault's kind: the fields of that kind, and the schema's message for the one it needs
     explorer.controls[("A", "faults.0.kind")].widget.value = "drift"
     assert explorer.raw["faults"][0] == {"kind": "drift", "target": "all", "start": 5.0}

@@ -31,7 +31,7 @@ import panel as pn
 from bokeh.models import Div
 from pydantic import BaseModel
 
-from ..controllers import controller_kinds, get_controller
+from ..controllers import DEFAULT_KIND, controller_kinds, get_controller
 from ..plants import get_plant
 from ..scenarios.loader import ScenarioError, apply_overrides, dump_scenario, scenario_to_dict, validate_scenario
 from ..scenarios.model import ACTUATOR_FAULT_FIELDS, ActuatorFaultConfig, Scenario
@@ -194,7 +194,7 @@ class Explorer:
         self._validate()
         self.figure = EightPanels(get_plant(self.valid["A"].plant.name if self.valid["A"] else "two-pendulums"))
         self.plot = pn.pane.Bokeh(self.figure.layout, sizing_mode="fixed")
-        self.cards = self._build_sections()
+        self.section_tabs = self._build_sections()
         self._route()
         pn.state.onload(self._refresh)
         pn.state.on_session_destroyed(lambda context: self.cancel_runs())
@@ -276,8 +276,8 @@ class Explorer:
             for name in self._scalar_names:
                 objects += self._controls_of(target, "", Scenario, names=[name])
         elif key == "controller":
-            kind = self._candidate(target).get("controller", {}).get("kind") or "daffttc"
-            config = get_controller(kind).Config if kind in controller_kinds() else get_controller("daffttc").Config
+            kind = self._candidate(target).get("controller", {}).get("kind", DEFAULT_KIND)
+            config = get_controller(kind if kind in controller_kinds() else DEFAULT_KIND).Config
             objects += self._controls_of(target, "controller", config)
         else:
             annotation = Scenario.model_fields[key].annotation
@@ -631,7 +631,7 @@ class Explorer:
     def view(self):
         """The tab's page: the sections on the left, status, plots, metrics and exports on the right."""
         # a tab per section, rendered when opened: the browser then lays out one section, not all
-        sidebar = pn.Tabs(*self.cards, dynamic=True, tabs_location="left", width=500,
+        sidebar = pn.Tabs(*self.section_tabs, dynamic=True, tabs_location="left", width=500,
                           styles={"overflow-y": "auto", "max-height": "calc(100vh - 16px)"},
                           css_classes=["explore-sidebar"])
         header = pn.Row(pn.pane.Markdown("### fuzzyftc explore", margin=(0, 10)), self.progress, self.cancel,
