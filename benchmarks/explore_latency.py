@@ -15,6 +15,7 @@ The functions are shared with tests/test_explore.py, which drives the same page.
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import statistics
@@ -119,6 +120,7 @@ def measure_latency(page, repeats: int = 8, css: str = SLIDER) -> list[float]:
 def main(repeats: int) -> dict:
     from playwright.sync_api import sync_playwright
 
+    load_before = os.getloadavg()[0]
     process, url = start_explorer("paper-case3")
     try:
         with sync_playwright() as playwright:
@@ -129,11 +131,14 @@ def main(repeats: int) -> dict:
     finally:
         process.terminate()
         process.wait(timeout=30)
+    load = (load_before, os.getloadavg()[0])
     summary = {"scenario": "paper-case3", "runs_per_change": 2, "latencies_ms": latencies,
-               "median_ms": statistics.median(latencies), "max_ms": max(latencies)}
+               "median_ms": statistics.median(latencies), "max_ms": max(latencies), "cpus": os.cpu_count(),
+               "load_average_1min_before_after": load}
     print("release of the fault-magnitude slider -> redrawn plots (runs A and B of paper-case3):")
     print("  " + ", ".join(f"{v:.0f}" for v in latencies) + " ms")
-    print(f"  median {summary['median_ms']:.0f} ms, max {summary['max_ms']:.0f} ms (target: <= 150 ms)")
+    print(f"  median {summary['median_ms']:.0f} ms, max {summary['max_ms']:.0f} ms (target: <= 150 ms); "
+          f"load average {load[0]:.1f} before, {load[1]:.1f} after, on {os.cpu_count()} cores")
     out = Path(__file__).parent / "results" / "explore_latency.json"
     out.write_text(json.dumps(summary, indent=2) + "\n")
     return summary

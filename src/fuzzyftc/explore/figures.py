@@ -179,7 +179,12 @@ class EightPanels:
         source.data = run_columns(result)
 
     def show_reference(self, result) -> None:
-        self.reference.data = reference_columns(result)
+        """The reference of ``result``'s samples; sent only when it changed (most edits keep it)."""
+        columns = reference_columns(result)
+        current = self.reference.data
+        if all(name in current and np.array_equal(current[name], values) for name, values in columns.items()):
+            return
+        self.reference.data = columns
 
     def show_settings(self, scenario) -> None:
         """The fault time (a dotted vertical line) and the recovery band of ``scenario``."""
