@@ -119,6 +119,15 @@ def test_edits_are_validated_by_the_schema_and_kinds_bring_their_fields():
     assert message_key("faults[0].rho = 'x': ...") == "faults.0.rho"
 
 
+def test_explore_refuses_bad_input_before_serving():
+    runner = CliRunner()
+    for args, words in ((["nonexistent"], "no such preset or file"),
+                        (["paper-case3", "--set", "sim.T=-1"], "sim.T = -1"),
+                        (["paper-case3", "--compare", "foo"], "unknown controller kind")):
+        res = runner.invoke(app, ["explore", *args, "--no-browser"])
+        assert res.exit_code == 2 and words in res.output, (args, res.output)
+
+
 def test_envelope_keeps_every_extreme_and_short_runs_whole():
     t = np.arange(20001) * 0.01
     rng = np.random.default_rng(3)

@@ -102,9 +102,9 @@ def _same_kinds(raw: Any, resolved: Any, key: str) -> bool:
     for depth in range(len(parts)):
         found_raw, a = lookup(raw, ".".join(parts[:depth])) if depth else (True, raw)
         found_resolved, b = lookup(resolved, ".".join(parts[:depth])) if depth else (True, resolved)
-        if found_raw and found_resolved and isinstance(a, dict) and isinstance(b, dict):
-            if "kind" in a and a["kind"] != b.get("kind"):
-                return False
+        if (found_raw and found_resolved and isinstance(a, dict) and isinstance(b, dict) and "kind" in a
+                and a["kind"] != b.get("kind")):
+            return False
     return True
 
 

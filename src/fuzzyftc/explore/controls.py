@@ -30,7 +30,7 @@ import math
 import re
 import types
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Callable, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Callable, ClassVar, Literal, Union, get_args, get_origin
 
 import panel as pn
 import tomli_w
@@ -50,7 +50,7 @@ class _ReleaseSlider(pn.widgets.FloatSlider):
     # Panel holds a widget's incoming changes for 50 ms to collect bursts; a slider's release is one
     # event, and those 50 ms are a third of the explorer's budget from release to redrawn plots
     # ('value' too: a pending 'value' change holds the 'value_throttled' behind it)
-    _priority_changes = ["value", "value_throttled"]
+    _priority_changes: ClassVar[list[str]] = ["value", "value_throttled"]
 
 
 class NumberSlider(pn.widgets.EditableFloatSlider):
@@ -240,8 +240,8 @@ def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
     annotation, metadata, optional = _unwrap(info.annotation, info.metadata)
     description = info.description or None
     css = ["explore-control", f"explore-{target.lower()}-" + key.replace(".", "-")]
-    common = dict(label=name, description=description, css_classes=css, sizing_mode="stretch_width",
-                  margin=(4, 10, 0, 10))
+    common = {"label": name, "description": description, "css_classes": css, "sizing_mode": "stretch_width",
+              "margin": (4, 10, 0, 10)}
     if kind == "choice":
         options = list(choices if choices is not None else choices_of(annotation))
         widget = pn.widgets.Select(options=options, value=value, **common)
@@ -250,8 +250,12 @@ def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
         del common["description"]  # sliders have no tooltip of their own: a tooltip icon beside them
         widget = NumberSlider(start=start, end=end, step=step, value=float(value), **common)
     elif kind == "integer":
-        bounds = {"start": m.ge for m in metadata if isinstance(m, Ge)} | {"end": m.le for m in metadata
-                                                                            if isinstance(m, Le)}
+        bounds = {}
+        for constraint in metadata:
+            if isinstance(constraint, Ge):
+                bounds["start"] = constraint.ge
+            elif isinstance(constraint, Le):
+                bounds["end"] = constraint.le
         widget = pn.widgets.IntInput(value=value, **bounds, **common)
     else:
         text = value if kind == "text" or (kind == "expression" and isinstance(value, str)) else toml_text(value)
