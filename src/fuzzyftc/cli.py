@@ -221,6 +221,9 @@ def show(
 from .export.command import export_c  # noqa: E402  (the controller as C: fuzzyftc.export)
 
 app.command("export-c")(export_c)
+from .explore.command import register as register_explore  # noqa: E402  (it uses the helpers above)
+
+register_explore(app)
 
 
 def main():
