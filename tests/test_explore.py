@@ -175,6 +175,8 @@ def _assert_table_matches(table, column, result):
         shown = table[key][column]
         if isinstance(value, bool) or value is None:
             assert shown == {True: "yes", False: "no", None: "—"}[value], key
+        elif isinstance(value, str):  # outcome
+            assert shown == value, key
         elif math.isinf(value):
             assert shown == "inf", key
         else:

@@ -17,7 +17,8 @@ from .numba_internals import cache_files, cache_folder
 
 PACKAGE = Path(__file__).resolve().parents[1]
 #: what the loop compiles in: every module the kernel, a controller's law or a plant reaches
-INLINED = ("simulation", "controllers", "fuzzy", "faults", "plants", "metrics.py", "references.py", "config_types.py",
+INLINED = ("simulation", "controllers", "fuzzy", "faults", "filters", "plants", "metrics.py", "references.py",
+           "config_types.py",
            "limits.py")
 _checked: set = set()
 
