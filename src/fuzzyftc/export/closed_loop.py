@@ -160,8 +160,9 @@ def load_step(library: Path, prefix: str) -> tuple[CompiledStepData, ctypes.CDLL
 def run_with_c(compiled, data: CompiledStepData, log_every: int = 1):
     """Run the compiled scenario with the C step in place of its controller."""
     plant, nf = compiled.plant, compiled.loop.filter_den.size
+    # runs=0: the C step's data is used as given (run_compiled repacks a controller's data on reruns)
     with_c = dataclasses.replace(compiled, controller=CompiledStep(), controller_data=data,
-                                 Z0=compiled.Z0[: plant.n_states + plant.q * nf].copy(), state_blocks=())
+                                 Z0=compiled.Z0[: plant.n_states + plant.q * nf].copy(), state_blocks=(), runs=0)
     return run_compiled(with_c, log_every)
 
 

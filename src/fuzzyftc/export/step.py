@@ -80,16 +80,14 @@ def sampled_step(step, z, t, u):
 
 def pack_step(compiled) -> SampledStep:
     """The step's data for a compiled scenario (:func:`fuzzyftc.simulation.engine.compile_scenario`),
-    with the controller's initial states and a fresh copy of its data."""
-    from ..simulation.engine import _fresh
-
+    with the controller's initial states and its data packed afresh."""
     scenario, plant = compiled.scenario, compiled.plant
     q, n = plant.q, plant.n_states
     nf = compiled.loop.filter_den.size
     states = compiled.Z0[n + q * nf:].copy()
     filtered = getattr(scenario.fuzzy, "inputs", "state") != "state" and compiled.controller.uses_fuzzy
     return SampledStep(
-        controller=_fresh(compiled.controller_data), plant=compiled.plant_data,
+        controller=compiled.controller.pack(scenario.controller, scenario, plant), plant=compiled.plant_data,
         reference=compiled.loop.reference.copy(), orders=np.asarray(plant.orders, np.int64),
         dt=float(scenario.sim.dt), states=states, rates=np.zeros_like(states),
         yd=np.zeros((q, max(plant.orders) + 1)), uf=np.zeros(q), filtered=bool(filtered),
