@@ -76,9 +76,6 @@ class AdaptiveSmc(Controller):
             if stage == 0:
                 data.sliding[i] = s
 
-    @staticmethod
-    def advance(data, weights, states):
-        pass  # the loop integrates the gain; nothing else to advance
 
     @staticmethod
     def log(data, states, out):

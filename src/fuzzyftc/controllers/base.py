@@ -114,8 +114,12 @@ class Controller:
 
     # -- compiled side: plain functions, compiled and inlined into the loop -------------------
     output: ClassVar[Callable]
-    advance: ClassVar[Callable]
     log: ClassVar[Callable]
+
+    @staticmethod
+    def advance(data, weights, states):
+        """Nothing the controller integrates itself (the loop advances its states)."""
+        pass
 
 
 _REGISTRY: dict[str, Controller] = {}

@@ -127,9 +127,6 @@ class ComputedTorque(Controller):
                 data.logged[0, i] = data.target[i]
                 data.logged[1, i] = data.residual[i]
 
-    @staticmethod
-    def advance(data, weights, states):
-        pass
 
     @staticmethod
     def log(data, states, out):

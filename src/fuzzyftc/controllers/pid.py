@@ -133,9 +133,6 @@ class Pid(Controller):
             if stage == 0:
                 data.derivative[i] = derivative
 
-    @staticmethod
-    def advance(data, weights, states):
-        pass
 
     @staticmethod
     def log(data, states, out):

@@ -79,9 +79,6 @@ class Smc(Controller):
             if stage == 0:
                 data.sliding[i] = s
 
-    @staticmethod
-    def advance(data, weights, states):
-        pass
 
     @staticmethod
     def log(data, states, out):
