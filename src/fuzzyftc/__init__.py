@@ -13,7 +13,7 @@ from .plants import Plant, get_plant, plant_dynamics, plant_names, register_plan
 from .scenarios import Scenario, ScenarioError, dump_scenario, load_scenario, preset_names
 from .simulation import RunControl, RunSummary, SimulationResult, metrics_frame, simulate, simulate_batch
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "Plant", "Scenario", "ScenarioError", "SimulationResult", "dump_scenario", "get_plant",

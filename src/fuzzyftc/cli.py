@@ -27,6 +27,22 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 console = Console()
 errors = Console(stderr=True)
 
+def _version(value: bool):
+    if value:
+        from . import __version__
+
+        console.print(f"fuzzyftc {__version__}", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit")] = False,
+):
+    """Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study."""
+
+
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_PLANT_ERROR = 4
