@@ -16,12 +16,14 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from .campaigns.cli import campaign_app
 from .scenarios import ScenarioError, dump_scenario, load_scenario, preset_names
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study.")
 console = Console()
 errors = Console(stderr=True)
+app.add_typer(campaign_app, name="campaign")  # fuzzyftc campaign run | report | scenario
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3

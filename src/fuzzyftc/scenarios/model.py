@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, create_model, field_validator, model_validator
@@ -138,7 +138,9 @@ class ActuatorFaultConfig(Section):
                                                              "the states and inputs")
     ubar: NumberOrExpression | None = Field(None, description="additive term: a number or an expression")
 
-    _FIELDS = {
+    # a ClassVar, not a pydantic private attribute: those are deep-copied into every instance
+    # (1 ms per scenario of four faults, measured)
+    _FIELDS: ClassVar[dict[str, tuple[set, set]]] = {
         "generic": ({"rho", "ubar"}, set()),
         "bias": ({"value"}, {"value"}),
         "lock_in_place": ({"value"}, {"value"}),  # Table 1: "Lock in place, also called Bias"

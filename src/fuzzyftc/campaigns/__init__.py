@@ -1,0 +1,23 @@
+"""Campaigns: thousands to millions of seeded runs of one base scenario, on Dask, resumable, reported.
+
+::
+
+    from fuzzyftc.campaigns import load_plan, run_campaign, load_results, write_report
+    plan = load_plan("campaign.toml")
+    run_campaign(plan, "out/campaign")            # an embedded LocalCluster, one process per core
+    frame = load_results("out/campaign")          # one row per run
+    write_report("out/campaign")                  # out/campaign/report.html
+
+The modules: :mod:`.spec` (the campaign file), :mod:`.plan` (runs, seeds, scenarios),
+:mod:`.run` (Dask execution), :mod:`.storage` (Parquet parts and the manifest),
+:mod:`.report` (the HTML report), :mod:`.cli` (``fuzzyftc campaign ...``).
+"""
+
+from .plan import CampaignPlan, RunPoint, load_plan, plan_from_manifest, run_streams
+from .report import write_report
+from .run import run_campaign
+from .spec import CampaignError
+from .storage import load_results, read_manifest
+
+__all__ = ["CampaignError", "CampaignPlan", "RunPoint", "load_plan", "load_results", "plan_from_manifest",
+           "read_manifest", "run_campaign", "run_streams", "write_report"]

@@ -1,0 +1,147 @@
+"""``fuzzyftc campaign run | report | scenario``: the campaign commands (a Typer sub-app).
+
+Exit codes as for the other commands: 2 for bad input (a campaign file, a folder of another
+campaign, a run index out of range), 1 for a campaign that stopped on a failed chunk.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+campaign_app = typer.Typer(no_args_is_help=True, help="Campaigns: many seeded runs on Dask, resumable, reported.")
+console = Console()
+errors = Console(stderr=True)
+
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+
+
+def _fail(message: str, code: int = EXIT_BAD_INPUT):
+    errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+def _progress_bar():
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.text import Text
+
+    class RunsPerSecond(ProgressColumn):
+        def render(self, task):
+            speed = task.finished_speed or task.speed
+            return Text(f"{speed:,.0f} runs/s" if speed else "- runs/s", style="progress.data.speed")
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), RunsPerSecond(),
+                    TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                    TimeRemainingColumn(), console=console)
+
+
+@campaign_app.command("run")
+def run_command(
+    file: Annotated[Path, typer.Argument(help="The campaign file (TOML with a [campaign] table)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="The results folder")] = Path("out/campaign"),
+    scheduler: Annotated[Optional[str], typer.Option(help="Address of an existing Dask scheduler, "
+                                                          "e.g. tcp://10.0.0.5:8786; default: a local cluster")] = None,
+    workers: Annotated[Optional[int], typer.Option(min=1, help="Local cluster: worker processes (default: one "
+                                                               "per core); --scheduler: wait for this many")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue a stopped campaign in --out: compute only "
+                                                          "the missing chunks")] = False,
+    report: Annotated[bool, typer.Option(help="Write DIR/report.html at the end")] = True,
+    module: Annotated[Optional[list[str]], typer.Option(
+        "--module", "--plant-module", help="A module or .py file that registers plants or controllers "
+                                           "(imported on every worker)")] = None,
+):
+    """Run a campaign; write DIR/manifest.json, DIR/results/part-*.parquet and DIR/report.html."""
+    from .plan import load_plan
+    from .run import CampaignFailed, import_modules, run_campaign
+    from .spec import CampaignError
+
+    modules = tuple(str(Path(m).resolve()) if m.endswith(".py") else m for m in module or [])
+    try:
+        import_modules(modules)
+    except Exception as exc:  # a user's module: report what it raised
+        _fail(f"--module: importing it failed: {type(exc).__name__}: {exc}")
+    try:
+        plan = load_plan(file, modules)
+    except CampaignError as exc:
+        _fail(str(exc))
+    console.print(f"[bold]{escape(plan.spec.name)}[/]: {plan.n_runs:,} runs ({plan.n_points:,} grid points x "
+                  f"{plan.spec.replications} replications) in {plan.n_chunks:,} chunks of {plan.spec.chunk}; "
+                  f"campaign {plan.hash[:12]}", highlight=False)
+    bar = _progress_bar()
+    task = None
+
+    def on_start(progress):
+        nonlocal task
+        if progress.dashboard:
+            console.print(f"Dask dashboard: {progress.dashboard} ({progress.workers} worker threads)", highlight=False)
+        if progress.skipped_runs:
+            console.print(f"resuming: {progress.skipped_runs:,} runs already done", highlight=False)
+        task = bar.add_task("runs", total=progress.total_runs, completed=progress.skipped_runs, failures=0)
+        bar.start()
+
+    def on_chunk(progress, runs):
+        bar.update(task, advance=runs, failures=progress.failures)
+
+    try:
+        progress = run_campaign(plan, out, scheduler=scheduler, workers=workers, resume=resume,
+                                on_start=on_start, on_chunk=on_chunk)
+    except CampaignError as exc:
+        bar.stop()
+        _fail(str(exc), EXIT_FAILED if isinstance(exc, CampaignFailed) else EXIT_BAD_INPUT)
+    except KeyboardInterrupt:
+        bar.stop()
+        _fail(f"interrupted; the chunks written are kept: continue with "
+              f"fuzzyftc campaign run {file} --out {out} --resume", EXIT_FAILED)
+    bar.stop()
+    if progress.done_runs:
+        console.print(f"{progress.done_runs:,} runs in {progress.seconds:.1f} s "
+                      f"({progress.done_runs / max(progress.seconds, 1e-9):,.0f} runs/s): "
+                      f"{progress.diverged} diverged, {progress.errors} raised", highlight=False)
+    else:
+        console.print("nothing to run: every chunk is done", highlight=False)
+    console.print(f"results: {out}/results/", highlight=False)
+    if report:
+        report_command(out)
+
+
+@campaign_app.command("report")
+def report_command(
+    out: Annotated[Path, typer.Argument(help="A campaign's results folder")],
+):
+    """Write DIR/report.html: metrics against each axis, heat maps, divergence, the worst runs."""
+    from .report import write_report
+    from .spec import CampaignError
+
+    try:
+        path = write_report(out)
+    except CampaignError as exc:
+        _fail(str(exc))
+    console.print(f"report: {path}", highlight=False)
+
+
+@campaign_app.command("scenario")
+def scenario_command(
+    out: Annotated[Path, typer.Argument(help="A campaign's results folder")],
+    run: Annotated[int, typer.Argument(help="The run index (the results' `run` column)")],
+):
+    """Print run I's fully resolved scenario as TOML; `fuzzyftc run` reruns it to the same metrics."""
+    from ..scenarios import ScenarioError, dump_scenario
+    from .plan import plan_from_manifest
+    from .run import import_modules
+    from .spec import CampaignError
+    from .storage import read_manifest
+
+    try:
+        plan = plan_from_manifest(read_manifest(out))
+        import_modules(plan.modules)
+        scenario = plan.scenario(plan.run_point(run))
+    except (CampaignError, ScenarioError) as exc:
+        _fail(str(exc))
+    sys.stdout.write(dump_scenario(scenario))

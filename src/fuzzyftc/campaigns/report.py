@@ -1,0 +1,321 @@
+"""``DIR/report.html``: what a campaign found, queried from its Parquet parts with DuckDB.
+
+Sections: the campaign and its outcome (runs completed, diverged, raised); the rates of
+divergence, of errors and of never recovering against each axis, per controller; every metric
+against each axis as the median with 25-75 % and 10-90 % bands, per controller, over the runs
+that completed (a random axis is cut into deciles); heat maps over two grid axes of the headline
+metric's median and of the divergence rate; the worst runs, each with the command that
+reproduces it.
+
+"Per controller" groups by the axis named ``controller.kind`` or ``controller`` when the campaign
+has one; otherwise every run is one group. Quantiles skip non-finite values (a recovery time of
+``inf``: never recovered), which the rate table counts instead.
+"""
+
+from __future__ import annotations
+
+from html import escape
+from pathlib import Path
+
+from ..controllers import DEFAULT_KIND
+from ..report.html import STYLE, _fmt, _img, _table
+from .plan import CampaignPlan, plan_from_manifest
+from .spec import CampaignError
+from .storage import RUN_COLUMNS, STATUS_COLUMNS, ResultStore, read_manifest
+
+QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9)
+BINS = 10  # a random axis is cut into this many quantile bins
+WORST = 15
+MAX_HEAT_MAP_PAIRS = 3
+
+
+def _q(name: str) -> str:
+    """A quoted SQL identifier (axis keys and metrics have dots)."""
+    return '"' + name.replace('"', '""') + '"'
+
+
+class _Campaign:
+    """The queries over one results folder."""
+
+    def __init__(self, out: Path, con):
+        self.out = out
+        self.manifest = read_manifest(out)
+        self.plan: CampaignPlan = plan_from_manifest(self.manifest)
+        self.con = con
+        parts = sorted(ResultStore(out).parts().items())
+        if not parts:
+            raise CampaignError(f"{out}: no results yet; run the campaign first")
+        con.read_parquet([str(p) for _, p in parts], union_by_name=True).create_view("runs")
+        types = dict(con.execute("SELECT column_name, column_type FROM (DESCRIBE runs)").fetchall())
+        leading = {*RUN_COLUMNS, *self.plan.axis_keys, *STATUS_COLUMNS}
+        self.metrics = [c for c, t in types.items() if c not in leading and t == "DOUBLE"]
+        self.recovered = [c for c, t in types.items() if c not in leading and t == "BOOLEAN"]
+        spec = self.plan.spec
+        keys = self.plan.axis_keys
+        self.group = next((k for k in keys if k in ("controller.kind", "controller")), None)
+        shared_controller = self.plan._shared.get("controller", {})
+        self.single_group = (shared_controller.get("kind", DEFAULT_KIND) if isinstance(shared_controller, dict)
+                             else DEFAULT_KIND)
+        first_output = self.metrics[0].split(".")[0] if self.metrics else "y1"
+        default = f"{first_output}.rmse_after_fault"
+        self.headline = spec.metric or (default if default in self.metrics else f"{first_output}.rmse")
+        if self.headline not in self.metrics:
+            raise CampaignError(f"campaign.metric = {self.headline!r}: not a metric of these results; "
+                                f"they have: {', '.join(self.metrics)}")
+        if self.headline in self.metrics:  # the headline metric's panel first
+            self.metrics.remove(self.headline)
+            self.metrics.insert(0, self.headline)
+
+    def group_sql(self) -> str:
+        if self.group is None:
+            return "'" + self.single_group.replace("'", "''") + "'"
+        return f"CAST({_q(self.group)} AS VARCHAR)"
+
+    def axes(self):
+        """``(key, kind, order)`` of every axis but the group: kind ``numeric``, ``category`` or
+        ``binned``; ``order`` the categories in file order."""
+        out = []
+        kinds = self.plan.axis_kinds()
+        for axis, columns in zip(self.plan.spec.grid, self.plan.grid_columns):
+            if axis.key == self.group:
+                continue
+            numeric = kinds[axis.key] in ("int", "float")
+            out.append((axis.key, "numeric" if numeric else "category", None if numeric else
+                        [str(v) for v in dict.fromkeys(columns)], axis.scale == "log"))
+        for axis in self.plan.spec.random:
+            if axis.key == self.group:
+                continue
+            if axis.distribution == "choice":
+                numeric = kinds[axis.key] in ("int", "float")
+                out.append((axis.key, "numeric" if numeric else "category",
+                            None if numeric else [str(v) for v in dict.fromkeys(axis.values)], False))
+            else:
+                out.append((axis.key, "binned", None, axis.distribution == "loguniform"))
+        return out
+
+    def source(self, key: str, kind: str) -> str:
+        """A subquery with ``x`` (the axis, or its bin's mean) and ``g`` (the group) on every run."""
+        group = self.group_sql()
+        if kind == "binned":
+            return (f"(SELECT avg({_q(key)}) OVER (PARTITION BY bin) AS x, {group} AS g, * FROM "
+                    f"(SELECT ntile({BINS}) OVER (ORDER BY {_q(key)}) AS bin, * FROM runs))")
+        x = f"CAST({_q(key)} AS VARCHAR)" if kind == "category" else _q(key)
+        return f"(SELECT {x} AS x, {group} AS g, * FROM runs)"
+
+    def outcome(self) -> dict:
+        row = self.con.execute(
+            "SELECT count(*), count(*) FILTER (WHERE bounded), count(*) FILTER (WHERE diverged_at IS NOT NULL), "
+            "count(*) FILTER (WHERE error IS NOT NULL) FROM runs").fetchone()
+        return dict(zip(("runs", "completed", "diverged", "raised"), row))
+
+    def rates(self, key: str | None, kind: str | None):
+        never = "".join(f", avg(CASE WHEN NOT {_q(c)} THEN 1.0 ELSE 0.0 END) FILTER (WHERE bounded) "
+                        f"AS {_q('never ' + c.removesuffix('.recovered'))}" for c in self.recovered)
+        source = self.source(key, kind) if key else f"(SELECT NULL AS x, {self.group_sql()} AS g, * FROM runs)"
+        return self.con.execute(
+            f"SELECT x, g, count(*) AS runs, avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS diverged, "
+            f"avg(CASE WHEN error IS NOT NULL THEN 1.0 ELSE 0.0 END) AS raised{never} "
+            f"FROM {source} GROUP BY x, g ORDER BY g, x").df()
+
+    def bands(self, key: str, kind: str):
+        import pandas as pd
+
+        quantiles = "[" + ", ".join(map(str, QUANTILES)) + "]"
+        select = ", ".join(f"quantile_cont({_q(m)}, {quantiles}) FILTER (WHERE isfinite({_q(m)})) AS {_q(m)}"
+                           for m in self.metrics)
+        frame = self.con.execute(f"SELECT x, g AS \"group\", {select} FROM {self.source(key, kind)} "
+                                 f"WHERE bounded GROUP BY x, g ORDER BY g, x").df()
+        columns = {}
+        for m in self.metrics:
+            values = frame.pop(m)
+            for j, q in enumerate(QUANTILES):
+                columns[f"{m}|q{round(q * 100)}"] = [float(v[j]) if hasattr(v, "__len__") and len(v) else float("nan")
+                                                     for v in values]
+        return pd.concat([frame, pd.DataFrame(columns, index=frame.index)], axis=1)
+
+    def heat(self, row_key: str, col_key: str, group_value):
+        """Median of the headline metric (completed runs) and the divergence rate on a grid of two
+        axes, for one group (``None``: the group axis is one of the two)."""
+        where = "" if group_value is None else f"WHERE g = '{str(group_value).replace(chr(39), chr(39) * 2)}'"
+        h = _q(self.headline)
+        return self.con.execute(
+            f"SELECT CAST({_q(row_key)} AS VARCHAR) AS r, CAST({_q(col_key)} AS VARCHAR) AS c, "
+            f"median({h}) FILTER (WHERE bounded AND isfinite({h})) AS m, "
+            f"avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS d "
+            f"FROM (SELECT {self.group_sql()} AS g, * FROM runs) {where} GROUP BY r, c").df()
+
+    def worst(self, condition: str, order: str):
+        keys = ", ".join(_q(k) for k in self.plan.axis_keys)
+        columns = f"run, {keys + ', ' if keys else ''}diverged_at, error, {_q(self.headline)}"
+        frame = self.con.execute(f"SELECT {columns} FROM runs WHERE {condition} ORDER BY {order} LIMIT {WORST}").df()
+        total = self.con.execute(f"SELECT count(*) FROM runs WHERE {condition}").fetchone()[0]
+        return frame, total
+
+
+def _command(out: Path, run: int) -> str:
+    return f"fuzzyftc campaign scenario {out} {run} &gt; run.toml &amp;&amp; fuzzyftc run run.toml"
+
+
+def _percent(value) -> str:
+    return "—" if value is None or value != value else f"{100 * value:.1f} %"
+
+
+def _axes_table(plan: CampaignPlan) -> str:
+    rows = []
+    for j, axis in enumerate(plan.spec.grid):
+        values = plan.grid_columns[j]
+        shown = ", ".join(map(str, values[:12])) + (f", ... ({len(values)} values)" if len(values) > 12 else "")
+        rows.append(("grid", escape(axis.key), escape(shown)))
+    for axis in plan.spec.random:
+        params = {k: v for k, v in axis.model_dump().items() if k not in ("key", "distribution") and v is not None}
+        rows.append(("random", escape(axis.key),
+                     escape(f"{axis.distribution}(" + ", ".join(f"{k}={v}" for k, v in params.items()) + ")")))
+    return _table(["axis", "key", "values"], [tuple((r, "") for r in row) for row in rows]) if rows else \
+        "<p>No axes: every run is the base scenario with its own seed.</p>"
+
+
+def _rates_table(frame, key: str | None, campaign: _Campaign) -> str:
+    never = [c for c in frame.columns if c.startswith("never ")]
+    headers = ([key] if key else []) + ["controller", "runs", "diverged", "raised"] + \
+        [f"never recovered ({c.removeprefix('never ')})" for c in never]
+    rows = []
+    for record in frame.to_dict("records"):
+        x = record["x"]
+        cells = ([(_fmt(x) if not isinstance(x, str) else escape(x), "")] if key else [])
+        cells += [(escape(str(record["g"])), ""), (str(record["runs"]), "num"),
+                  (_percent(record["diverged"]), "num"), (_percent(record["raised"]), "num")]
+        cells += [(_percent(record[c]), "num") for c in never]
+        rows.append(tuple(cells))
+    return _table(headers, rows)
+
+
+def _worst_table(out: Path, campaign: _Campaign, frame) -> str:
+    keys = campaign.plan.axis_keys
+    headers = ["run", *keys, "diverged at [s]", campaign.headline, "error", "reproduce"]
+    rows = []
+    for record in frame.to_dict("records"):
+        error = record["error"]
+        rows.append(tuple([(str(record["run"]), "num")]
+                          + [(_fmt(record[k]) if not isinstance(record[k], str) else escape(record[k]), "")
+                             for k in keys]
+                          + [(_fmt(record["diverged_at"]), "num"), (_fmt(record[campaign.headline]), "num"),
+                             (escape(error) if isinstance(error, str) else "", "small"),
+                             (f"<code>{_command(out, int(record['run']))}</code>", "")]))
+    return _table(headers, rows)
+
+
+def _ordered(frame, key_order):
+    """Rows in the file's order of a categorical axis (``x``), group by group."""
+    if key_order is None:
+        return frame
+    frame = frame.copy()
+    frame["_order"] = [key_order.index(v) if v in key_order else len(key_order) for v in frame["x"]]
+    return frame.sort_values(["group" if "group" in frame else "g", "_order"]).drop(columns="_order")
+
+
+def write_report(out: str | Path) -> Path:
+    """Write ``DIR/report.html`` (and its figures in ``DIR/figures/``) from a campaign's results."""
+    import duckdb
+
+    from .figures import plot_bands, plot_heat_maps
+
+    out = Path(out)
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    with duckdb.connect() as con:
+        campaign = _Campaign(out, con)
+        plan, manifest = campaign.plan, campaign.manifest
+        outcome = campaign.outcome()
+        body = [f"<h1>Campaign {escape(plan.spec.name)}</h1>",
+                f"<p>{escape(plan.spec.description)}</p>" if plan.spec.description else ""]
+        done = outcome["runs"]
+        body.append(_table(
+            ["base", "runs", "done", "completed", "diverged", "raised", "seed", "replications", "campaign hash"],
+            [((escape(plan.base_label), ""), (f"{plan.n_runs:,}", "num"),
+              (f"{done:,}" + ("" if done == plan.n_runs else " (incomplete: continue with --resume)"), "num"),
+              (f"{outcome['completed']:,}", "num"), (f"{outcome['diverged']:,} ({_percent(outcome['diverged'] / done)})", "num"),
+              (f"{outcome['raised']:,}", "num"), (str(plan.spec.seed), "num"), (str(plan.spec.replications), "num"),
+              (f"<code>{plan.hash[:12]}</code>", ""))]))
+        body.append(_axes_table(plan))
+        body.append(f"<p class='small'>Headline metric (worst runs, heat maps): <code>{escape(campaign.headline)}"
+                    f"</code>. Bands and medians are over the runs that completed; non-finite values (a recovery "
+                    f"time that never came) are left out of them and counted in the rate tables. Versions: "
+                    f"{escape(', '.join(f'{k} {v}' for k, v in manifest['versions'].items()))}.</p>")
+
+        body.append("<h2>Divergence, errors and recovery</h2>")
+        body.append(_rates_table(campaign.rates(None, None), None, campaign))
+        axes = campaign.axes()
+        for key, kind, order, _ in axes:
+            frame = _ordered(campaign.rates(key, kind), order)
+            body.append(f"<h3>against {escape(key)}{' (deciles of the draws)' if kind == 'binned' else ''}</h3>")
+            body.append(_rates_table(frame, key, campaign))
+
+        body.append("<h2>Metrics against each axis</h2>")
+        body.append("<p class='small'>Median (line), 25-75 % (dark band) and 10-90 % (light band) of the runs "
+                    "that completed, per controller.</p>")
+        for j, (key, kind, order, log_x) in enumerate(axes):
+            bands = _ordered(campaign.bands(key, kind), order)
+            if bands.empty:
+                body.append(f"<p>{escape(key)}: no run completed.</p>")
+                continue
+            path = figures / f"metrics-{j}.png"
+            plot_bands(bands, campaign.metrics, key, path, categorical=kind == "category", log_x=log_x,
+                       title=f"{plan.spec.name}: metrics against {key}")
+            body.append(f"<h3>{escape(key)}</h3>{_img(path, f'metrics against {key}')}")
+        if not axes:
+            body.append("<p>No axis besides the controller.</p>")
+
+        body.append("<h2>Heat maps over two axes</h2>")
+        body.append(_heat_maps(campaign, figures, plot_heat_maps))
+
+        body.append("<h2>The worst runs</h2>")
+        body.append("<p class='small'>Each reruns alone, to the same metrics, with the command beside it.</p>")
+        h = _q(campaign.headline)
+        for title, condition, order in (
+                ("Runs that raised", "error IS NOT NULL", "run"),
+                ("Runs that diverged (earliest first)", "diverged_at IS NOT NULL", "diverged_at, run"),
+                (f"Completed runs with the largest {campaign.headline}", f"bounded AND {h} IS NOT NULL",
+                 f"{h} DESC, run")):
+            frame, total = campaign.worst(condition, order)
+            if not total:
+                body.append(f"<h3>{escape(title)}: none</h3>")
+                continue
+            body.append(f"<h3>{escape(title)}: {total:,}{f' (the first {WORST} shown)' if total > WORST else ''}</h3>")
+            body.append(_worst_table(out, campaign, frame))
+    html = (f"<!doctype html>\n<html lang='en'><head><meta charset='utf-8'><title>fuzzyftc campaign "
+            f"{escape(plan.spec.name)}</title><style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n")
+    path = out / "report.html"
+    path.write_text(html, "utf-8")
+    return path
+
+
+def _heat_maps(campaign: _Campaign, figures: Path, plot_heat_maps) -> str:
+    plan = campaign.plan
+    grid = [(axis.key, [str(v) for v in dict.fromkeys(cols)]) for axis, cols in zip(plan.spec.grid, plan.grid_columns)]
+    others = [(k, v) for k, v in grid if k != campaign.group]
+    group_axis = next(((k, v) for k, v in grid if k == campaign.group), None)
+    if len(others) >= 2:
+        pairs = [(a, b, True) for j, a in enumerate(others) for b in others[j + 1:]][:MAX_HEAT_MAP_PAIRS]
+    elif len(others) == 1 and group_axis is not None:
+        pairs = [(others[0], group_axis, False)]
+    else:
+        return "<p>Heat maps need two grid axes.</p>"
+    groups = [str(g) for g in (group_axis[1] if group_axis else [campaign.single_group])]
+    html = []
+    for n, ((row_key, rows), (col_key, cols), per_group) in enumerate(pairs):
+        for g, group in enumerate(groups if per_group else [None]):
+            frame = campaign.heat(row_key, col_key, group)
+            cells = {(r, c): (m, d) for r, c, m, d in frame.itertuples(index=False)}
+            median = [[_value(cells.get((r, c), (None, None))[0]) for c in cols] for r in rows]
+            diverged = [[_value(cells.get((r, c), (None, None))[1]) for c in cols] for r in rows]
+            caption = "" if group is None else f" ({group})"
+            path = figures / f"heat-{n}-{g}.png"
+            plot_heat_maps([(f"median {campaign.headline}{caption}", rows, cols, median, "{:.3g}", "viridis", None),
+                            (f"divergence rate{caption}", rows, cols, diverged, "{:.0%}", "Reds", (0.0, 1.0))],
+                           row_key, col_key, path, title=f"{plan.spec.name}: {row_key} x {col_key}{caption}")
+            html.append(_img(path, f"heat map {row_key} x {col_key}{caption}"))
+    return "".join(html)
+
+
+def _value(v) -> float:
+    return float("nan") if v is None or v != v else float(v)

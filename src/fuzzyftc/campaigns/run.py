@@ -1,0 +1,212 @@
+"""Running a campaign on Dask distributed: one task per chunk, results written as tasks finish.
+
+Each task (:func:`simulate_chunk`) builds its chunk's scenarios and runs them through
+:func:`fuzzyftc.simulate_batch` (``keep="metrics"``, one thread: Dask gives each worker process one
+core), and returns the chunk's rows as a small Arrow table. The client keeps a bounded number
+of tasks in flight, writes each finished part atomically and records it
+(:class:`~fuzzyftc.campaigns.storage.ResultStore`), so that memory stays flat in the number of runs
+and a stop loses only the chunks in flight. Tasks are pure (a chunk's rows depend on the plan and
+the chunk index only), so Dask reruns a chunk whose worker died on another worker.
+
+By default the campaign starts an embedded ``LocalCluster``: one worker process per core, one
+thread each. ``scheduler="tcp://host:8786"`` uses an existing cluster (``dask scheduler`` and
+``dask worker`` started separately, see docs/campaigns.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import logging
+import os
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+from .spec import CampaignError
+from .storage import ResultStore
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pyarrow as pa
+
+    from .plan import CampaignPlan
+
+_imported: set[str] = set()
+
+
+class CampaignFailed(CampaignError):
+    """A campaign stopped by a chunk that failed (not by bad input); ``resume`` continues it."""
+
+
+def import_modules(modules) -> None:
+    """Import the modules or ``.py`` files that register a campaign's plants or controllers
+    (once per process; on a remote worker the same path must exist)."""
+    for spec in modules:
+        if spec in _imported:
+            continue
+        if spec.endswith(".py"):
+            path = Path(spec)
+            module_spec = importlib.util.spec_from_file_location(path.stem, path)
+            module = importlib.util.module_from_spec(module_spec)
+            sys.modules[path.stem] = module
+            module_spec.loader.exec_module(module)
+        else:
+            importlib.import_module(spec)
+        _imported.add(spec)
+
+
+def _error_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def simulate_chunk(plan: "CampaignPlan", chunk: int) -> "pa.Table":
+    """Chunk ``chunk``'s rows (the Dask task). A run whose scenario is invalid or whose simulation
+    raises is a row with its error text; a diverged run is a row with its ``diverged_at``."""
+    from ..scenarios import ScenarioError
+    from ..simulation import simulate_batch
+    from .storage import chunk_table
+
+    import_modules(plan.modules)
+    points = [plan.run_point(run) for run in plan.chunk_runs(chunk)]
+    scenarios, errors = {}, {}
+    for point in points:
+        try:
+            scenarios[point.run] = plan.scenario(point)
+        except ScenarioError as exc:
+            errors[point.run] = str(exc)
+    runs = list(scenarios)
+    try:
+        summaries = dict(zip(runs, simulate_batch([scenarios[r] for r in runs], keep="metrics", workers=1)))
+    except Exception:  # one run raised (a user's plant, say): run them one by one to find which
+        summaries = {}
+        for run in runs:
+            try:
+                summaries[run] = simulate_batch([scenarios[run]], keep="metrics", workers=1)[0]
+            except Exception as exc:
+                errors[run] = _error_text(exc)
+    return chunk_table(plan, points, summaries, errors)
+
+
+@dataclass
+class CampaignProgress:
+    """What :func:`run_campaign` reports as it goes, and at the end."""
+
+    total_runs: int
+    done_runs: int = 0
+    skipped_runs: int = 0  # done before a resume
+    diverged: int = 0
+    errors: int = 0
+    dashboard: str | None = None
+    workers: int = 0
+    seconds: float = 0.0
+
+    @property
+    def failures(self) -> int:
+        return self.diverged + self.errors
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None):
+    """A ``distributed.Client``: on an existing scheduler (waiting for ``workers`` to join), or on
+    an embedded ``LocalCluster`` of ``workers`` processes (default: one per core), one thread each."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+        try:
+            client.wait_for_workers(workers or 1, timeout=120)
+        except TimeoutError:
+            client.close()
+            raise CampaignError(f"--scheduler {scheduler}: fewer than {workers or 1} workers joined in 120 s") from None
+        with client:
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR,
+                      dashboard_address=":8787") as cluster, Client(cluster) as client:
+        yield client
+
+
+def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
+                 resume: bool = False, on_start: Callable[[CampaignProgress], None] | None = None,
+                 on_chunk: Callable[[CampaignProgress, int], None] | None = None) -> CampaignProgress:
+    """Run the chunks of ``plan`` that ``out`` does not hold yet.
+
+    Parameters
+    ----------
+    plan : CampaignPlan
+        From :func:`fuzzyftc.campaigns.load_plan`.
+    out : path
+        The results folder (created; with ``resume``, one that holds this campaign).
+    scheduler : str, optional
+        Address of an existing Dask scheduler; default: an embedded LocalCluster.
+    workers : int, optional
+        LocalCluster: worker processes (default: one per core). Existing scheduler: wait until
+        this many workers have joined (default 1).
+    resume : bool
+        Continue a stopped campaign: compute only the chunks without a part.
+    on_start, on_chunk : callable, optional
+        Called once the cluster is up, and after each part is written (with its run count).
+
+    Raises
+    ------
+    CampaignError
+        A folder of another campaign, an unreachable scheduler, or a chunk that failed (its
+        worker died too often); the parts written so far stay, and ``resume`` continues.
+    """
+    from distributed import as_completed
+
+    store = ResultStore(out)
+    done = store.open(plan, resume)
+    todo = [c for c in range(plan.n_chunks) if c not in done]
+    progress = CampaignProgress(total_runs=plan.n_runs, skipped_runs=sum(len(plan.chunk_runs(c)) for c in done))
+    if not todo:
+        if on_start:
+            on_start(progress)
+        return progress
+    start = time.perf_counter()
+    with dask_client(scheduler, workers) as client:
+        progress.dashboard = client.dashboard_link
+        progress.workers = sum(client.nthreads().values())
+        if on_start:
+            on_start(progress)
+        in_flight_limit = 2 * max(1, progress.workers) + 2
+        pending = iter(todo)
+        chunk_of = {}
+
+        def submit(tasks):
+            for chunk in pending:
+                future = client.submit(simulate_chunk, plan, chunk, key=f"fuzzyftc-{plan.hash[:16]}-chunk-{chunk}",
+                                       pure=True, retries=0)
+                chunk_of[future.key] = chunk
+                tasks.add(future)
+                if tasks.count() >= in_flight_limit:
+                    return
+
+        tasks = as_completed()
+        submit(tasks)
+        for future in tasks:
+            chunk = chunk_of.pop(future.key)
+            try:
+                table = future.result()
+            except Exception as exc:
+                raise CampaignFailed(f"chunk {chunk} (runs {plan.chunk_runs(chunk).start} to "
+                                    f"{plan.chunk_runs(chunk).stop - 1}) failed: {_error_text(exc)}; the "
+                                    f"{len(store.done)} chunks done are stored, continue with --resume") from None
+            future.release()
+            store.write_part(chunk, table)
+            progress.done_runs += table.num_rows
+            progress.errors += table.num_rows - table.column("error").null_count
+            progress.diverged += sum(1 for v in table.column("diverged_at").to_pylist() if v is not None)
+            progress.seconds = time.perf_counter() - start
+            if on_chunk:
+                on_chunk(progress, table.num_rows)
+            submit(tasks)
+    progress.seconds = time.perf_counter() - start
+    return progress

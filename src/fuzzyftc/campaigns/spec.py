@@ -1,0 +1,283 @@
+"""The campaign file: a base scenario, a grid of values, random draws, replications and a seed.
+
+A campaign file is TOML with one ``[campaign]`` table::
+
+    [campaign]
+    base = "paper-case3"        # a preset, or a scenario file (relative to the campaign file)
+    seed = 2026                 # the seed of every run's own stream (see plan.py)
+    replications = 10           # runs per grid point
+    chunk = 64                  # runs per task and per Parquet part (optional)
+    set = { "sim.T" = 10.0 }    # overrides of the base that every run shares (optional)
+
+    [[campaign.grid]]           # the cross product of all grid axes
+    key = "faults.0.value"
+    values = [0.5, 1.0, 2.0]    # or start/stop/num with scale = "linear" or "log"
+
+    [[campaign.random]]         # drawn per run from the run's own stream
+    key = "faults.1.start"
+    distribution = "uniform"    # uniform, normal, loguniform, choice
+    low = 2.0
+    high = 8.0
+
+Keys are the dotted keys of ``fuzzyftc run --set``; a grid value may be a whole table (a
+``controller`` with its parameters). Validated once at the boundary (pydantic), with messages
+that name the key, the value and what is allowed; the values are then checked against the
+scenario itself (:func:`fuzzyftc.campaigns.plan.CampaignPlan.check`).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..scenarios.loader import _format_location
+
+DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
+
+
+class CampaignError(Exception):
+    """A campaign that cannot be read, planned or continued; the message names the key."""
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+def _scalar_kind(values: list) -> str:
+    """The column type of a list of axis values: int, float, str, bool or label (anything else)."""
+    if all(isinstance(v, bool) for v in values):
+        return "bool"
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return "int"
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return "float"
+    if all(isinstance(v, str) for v in values):
+        return "str"
+    return "label"
+
+
+def _label(value) -> str:
+    """A short text for a table or list value: ``kind=pid, kp=50.0``."""
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_label(v)}" for k, v in value.items())
+    if isinstance(value, list):
+        return "[" + ", ".join(_label(v) for v in value) + "]"
+    return str(value)
+
+
+class GridAxis(_Table):
+    """One ``[[campaign.grid]]`` axis: explicit ``values``, or ``num`` points from ``start`` to
+    ``stop`` spaced linearly or logarithmically; ``labels`` name the values in the results."""
+
+    key: str = Field(min_length=1, description="a dotted scenario key (faults.0.value, controller, ...)")
+    values: list[Any] | None = Field(None, description="the values, numbers, strings or tables")
+    start: float | None = Field(None, description="first value of a spaced axis")
+    stop: float | None = Field(None, description="last value of a spaced axis")
+    num: int | None = Field(None, description="number of values of a spaced axis, >= 1")
+    scale: Literal["linear", "log"] = Field("linear", description="spacing of start/stop/num")
+    labels: list[str] | None = Field(None, description="the values' names in the results (one per value)")
+
+    @model_validator(mode="after")
+    def _one_way(self):
+        spaced = (self.start, self.stop, self.num)
+        if self.values is not None:
+            if any(v is not None for v in spaced):
+                raise ValueError(f"{self.key}: give 'values' or 'start', 'stop' and 'num', not both")
+            if not self.values:
+                raise ValueError(f"{self.key}: 'values' is empty; give at least one value")
+        elif any(v is None for v in spaced):
+            raise ValueError(f"{self.key}: give 'values', or all of 'start', 'stop' and 'num'")
+        else:
+            if self.num < 1:
+                raise ValueError(f"{self.key}: num = {self.num}: must be >= 1")
+            if self.scale == "log" and not (self.start > 0 and self.stop > 0):
+                raise ValueError(f"{self.key}: scale = 'log' needs start > 0 and stop > 0, "
+                                 f"got {self.start} and {self.stop}")
+        if self.labels is not None and len(self.labels) != len(self.points()):
+            raise ValueError(f"{self.key}: {len(self.labels)} labels for {len(self.points())} values")
+        return self
+
+    def points(self) -> list:
+        """The axis values, in order."""
+        if self.values is not None:
+            return list(self.values)
+        space = np.geomspace if self.scale == "log" else np.linspace
+        return space(self.start, self.stop, self.num).tolist()
+
+    def column_values(self) -> list:
+        """What the results column holds for each value: the value, or its label."""
+        points = self.points()
+        if self.labels is not None:
+            return list(self.labels)
+        kind = _scalar_kind(points)
+        if kind == "label":
+            return [_label(v) for v in points]
+        return [float(v) for v in points] if kind == "float" else points
+
+
+class RandomAxis(_Table):
+    """One ``[[campaign.random]]`` axis, drawn per run from the run's own stream.
+
+    ``uniform`` on ``[low, high)``; ``loguniform``: ``exp`` of a uniform on ``[log low, log high)``;
+    ``normal`` with ``mean`` and ``std``, optionally clipped to ``[low, high]``; ``choice`` of
+    ``values`` with optional ``weights``.
+    """
+
+    key: str = Field(min_length=1, description="a dotted scenario key")
+    distribution: Literal[DISTRIBUTIONS] = Field(description="uniform, normal, loguniform or choice")
+    low: float | None = Field(None, description="lower bound (uniform, loguniform; normal: clip)")
+    high: float | None = Field(None, description="upper bound (uniform, loguniform; normal: clip)")
+    mean: float | None = Field(None, description="normal: the mean")
+    std: float | None = Field(None, description="normal: the standard deviation, > 0")
+    values: list[Any] | None = Field(None, description="choice: the values")
+    weights: list[float] | None = Field(None, description="choice: their probabilities (normalised)")
+
+    _FIELDS: ClassVar[dict[str, tuple[set, set]]] = {  # (allowed, required) parameters
+        "uniform": ({"low", "high"}, {"low", "high"}),
+        "loguniform": ({"low", "high"}, {"low", "high"}),
+        "normal": ({"mean", "std", "low", "high"}, {"mean", "std"}),
+        "choice": ({"values", "weights"}, {"values"}),
+    }
+
+    @model_validator(mode="after")
+    def _fields_of_distribution(self):
+        allowed, required = self._FIELDS[self.distribution]
+        for name in ("low", "high", "mean", "std", "values", "weights"):
+            if getattr(self, name) is not None and name not in allowed:
+                raise ValueError(f"{self.key}: '{name}' is not a parameter of a {self.distribution} draw "
+                                 f"(its parameters: {', '.join(sorted(allowed))})")
+        for name in sorted(required):
+            if getattr(self, name) is None:
+                raise ValueError(f"{self.key}: a {self.distribution} draw needs '{name}'")
+        if self.low is not None and self.high is not None and not self.low < self.high:
+            raise ValueError(f"{self.key}: low = {self.low} must be < high = {self.high}")
+        if self.distribution == "loguniform" and not self.low > 0:
+            raise ValueError(f"{self.key}: a loguniform draw needs low > 0, got {self.low}")
+        if self.distribution == "normal" and not self.std > 0:
+            raise ValueError(f"{self.key}: std = {self.std}: must be > 0")
+        if self.distribution == "choice":
+            if not self.values:
+                raise ValueError(f"{self.key}: 'values' is empty; give at least one value")
+            if self.weights is not None:
+                if len(self.weights) != len(self.values):
+                    raise ValueError(f"{self.key}: {len(self.weights)} weights for {len(self.values)} values")
+                if any(w < 0 for w in self.weights) or not sum(self.weights) > 0:
+                    raise ValueError(f"{self.key}: weights = {self.weights}: must be >= 0 with a positive sum")
+            if _scalar_kind(self.values) == "label":
+                raise ValueError(f"{self.key}: choice values must be numbers, strings or booleans of one type")
+        return self
+
+    def draw(self, rng: np.random.Generator):
+        """One value from ``rng`` (a plain Python number or string)."""
+        if self.distribution == "uniform":
+            return float(rng.uniform(self.low, self.high))
+        if self.distribution == "loguniform":
+            return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
+        if self.distribution == "normal":
+            value = float(rng.normal(self.mean, self.std))
+            return min(max(value, -math.inf if self.low is None else self.low),
+                       math.inf if self.high is None else self.high)
+        p = None if self.weights is None else np.asarray(self.weights) / sum(self.weights)
+        value = self.values[int(rng.choice(len(self.values), p=p))]
+        return float(value) if _scalar_kind(self.values) == "float" else value
+
+    def representative(self):
+        """A value a draw can take (the middle of its range), to check the key against the
+        scenario up front; draws that make a run invalid become rows with their error."""
+        if self.distribution == "choice":
+            return self.values[0]
+        if self.distribution == "normal":
+            return min(max(self.mean, -math.inf if self.low is None else self.low),
+                       math.inf if self.high is None else self.high)
+        if self.distribution == "loguniform":
+            return math.sqrt(self.low * self.high)
+        return 0.5 * (self.low + self.high)
+
+
+class CampaignSection(_Table):
+    """The ``[campaign]`` table."""
+
+    name: str = Field("campaign", description="the campaign's name")
+    description: str = Field("", description="one line about it")
+    base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the campaign file)")
+    seed: int = Field(0, ge=0, description="seed of the runs' streams, >= 0")
+    replications: int = Field(1, ge=1, description="runs per grid point, each with its own seed, >= 1")
+    chunk: int = Field(64, ge=1, description="runs per task and per Parquet part, >= 1")
+    set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
+    grid: list[GridAxis] = Field(default_factory=list, description="grid axes (their cross product)")
+    random: list[RandomAxis] = Field(default_factory=list, description="axes drawn per run")
+    metric: str | None = Field(None, description="the metric that ranks the worst runs and fills the heat maps; "
+                                                 "default: the first output's rmse_after_fault (rmse without faults)")
+
+    @model_validator(mode="after")
+    def _distinct_keys(self):
+        seen = {}
+        for where, key in ([("grid", a.key) for a in self.grid] + [("random", a.key) for a in self.random]
+                           + [("set", k) for k in self.set]):
+            if key == "seed":
+                raise ValueError(f"campaign.{where}: key 'seed' is not allowed: every run's seed is derived "
+                                 "from campaign.seed and the run's index")
+            if key in seen:
+                raise ValueError(f"key {key!r} is given twice (in campaign.{seen[key]} and campaign.{where})")
+            seen[key] = where
+        return self
+
+
+class CampaignFile(_Table):
+    campaign: CampaignSection
+
+
+def _format_error(label: str, exc: ValidationError) -> str:
+    lines = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        where = _format_location(loc)
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            model = _model_at(loc[:-1])
+            allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
+            lines.append(f"{label}: unknown key {where!r}{allowed}")
+        elif err["type"] == "missing":
+            lines.append(f"{label}: {where}: required key missing")
+        elif isinstance(err.get("input"), dict) or not loc:
+            lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
+        else:
+            lines.append(f"{label}: {where} = {err.get('input')!r}: {msg}")
+    return "\n".join(lines)
+
+
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    model: type[BaseModel] | None = CampaignFile
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        model = {(CampaignFile, "campaign"): CampaignSection, (CampaignSection, "grid"): GridAxis,
+                 (CampaignSection, "random"): RandomAxis}.get((model, part))
+        if model is None:
+            return None
+    return model
+
+
+def parse_campaign(raw: dict, label: str = "campaign") -> CampaignSection:
+    """Validate a campaign given as a mapping (as read from TOML)."""
+    try:
+        return CampaignFile.model_validate(raw).campaign
+    except ValidationError as exc:
+        raise CampaignError(_format_error(label, exc)) from None
+
+
+def read_campaign(path: str | Path) -> tuple[CampaignSection, Path]:
+    """Read and validate a campaign file; returns the section and the file's folder."""
+    path = Path(path)
+    if not path.is_file():
+        raise CampaignError(f"{path}: no such campaign file")
+    try:
+        raw = tomllib.loads(path.read_text("utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{path}: TOML syntax error: {exc}") from None
+    return parse_campaign(raw, str(path)), path.parent
