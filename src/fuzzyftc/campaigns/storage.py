@@ -26,7 +26,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 
 from .spec import CampaignError
 
@@ -175,52 +174,42 @@ def read_manifest(out: str | Path) -> dict:
     return manifest
 
 
-def _metric_type(values: "pd.Series"):
-    import pyarrow as pa
-
-    present = values.dropna()
-    if len(present) and all(isinstance(v, (bool, np.bool_)) for v in present):
-        return pa.bool_()
-    return pa.float64()
-
-
 def chunk_table(plan: "CampaignPlan", points: list["RunPoint"], summaries: dict[int, Any],
                 errors: dict[int, str]) -> "pa.Table":
     """The rows of a chunk: ``summaries`` maps a run to its :class:`~fuzzyftc.RunSummary`,
-    ``errors`` a run that raised to the error's text."""
-    import pandas as pd
+    ``errors`` a run that raised to the error's text (its metrics are null)."""
     import pyarrow as pa
 
     from ..simulation import metrics_frame
 
     runs = [p.run for p in points]
-    leading = pd.DataFrame({"run": runs, "replication": [p.replication for p in points],
-                            "seed": [p.seed for p in points]})
-    axes = pd.DataFrame([plan.columns(p) for p in points], columns=plan.axis_keys)
     simulated = [r for r in runs if r in summaries]
     metrics = metrics_frame([summaries[r] for r in simulated]).drop(columns="scenario", errors="ignore")
-    metrics.index = simulated
-    metrics = metrics.reindex(runs).reset_index(drop=True)
-    status = pd.DataFrame({"bounded": metrics.pop("bounded") if "bounded" in metrics else None,
-                           "diverged_at": metrics.pop("diverged_at") if "diverged_at" in metrics else None,
-                           "error": [errors.get(r) for r in runs]})
-    frame = pd.concat([leading, axes, status, metrics], axis=1)
-    fields = [pa.field("run", pa.int64()), pa.field("replication", pa.int64()), pa.field("seed", pa.int64())]
-    fields += [pa.field(key, _axis_type(kind)) for key, kind in plan.axis_kinds().items()]
-    fields += [pa.field("bounded", pa.bool_()), pa.field("diverged_at", pa.float64()), pa.field("error", pa.string())]
-    fields += [pa.field(name, _metric_type(frame[name])) for name in metrics.columns]
-    columns = [pa.array([None if _missing(v) else v for v in frame[f.name].tolist()], type=f.type) for f in fields]
-    return pa.Table.from_arrays(columns, schema=pa.schema(fields))
+    position = {run: j for j, run in enumerate(simulated)}
+    # one row per run, in order; a null position (a run that raised) takes a row of nulls
+    metrics = pa.Table.from_pandas(metrics, preserve_index=False).take(
+        pa.array([position.get(r) for r in runs], pa.int64()))
+    kinds = plan.axis_kinds()
+    columns = {"run": pa.array(runs, pa.int64()), "replication": pa.array([p.replication for p in points], pa.int64()),
+               "seed": pa.array([p.seed for p in points], pa.int64())}
+    for key, values in zip(plan.axis_keys, zip(*[plan.columns(p).values() for p in points])):
+        columns[key] = pa.array(list(values), _axis_type(kinds[key]))
+    status = {"bounded": pa.bool_(), "diverged_at": pa.float64()}
+    for name, kind in status.items():
+        columns[name] = (metrics.column(name).cast(kind) if name in metrics.column_names
+                         else pa.nulls(len(runs), kind))
+    columns["error"] = pa.array([errors.get(r) for r in runs], pa.string())
+    for name in metrics.column_names:
+        if name not in status:
+            column = metrics.column(name)
+            columns[name] = column if column.type in (pa.bool_(), pa.float64()) else column.cast(pa.float64())
+    return pa.table(columns)
 
 
 def _axis_type(kind: str):
     import pyarrow as pa
 
     return {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64()}.get(kind, pa.string())
-
-
-def _missing(value) -> bool:
-    return value is None or (isinstance(value, float) and np.isnan(value))
 
 
 def load_results(out: str | Path) -> "pd.DataFrame":
