@@ -73,9 +73,14 @@ def child_campaign(runs: int, chunk: int, random: bool) -> dict:
 
     from fuzzyftc.campaigns import run_campaign
 
+    import fuzzyftc
+
     folder = Path(tempfile.mkdtemp(prefix="campaign-benchmark-"))
     try:
         plan = _plan(folder, runs, chunk, random)
+        # compile the kernel into the disk cache if the sources changed, so that the workers
+        # load it, as simulate_batch's warm-up does for the other side
+        fuzzyftc.simulate_batch([plan.scenario(plan.run_point(0))], keep="metrics")
         with LocalCluster(n_workers=os.cpu_count(), threads_per_worker=1, processes=True,
                           silence_logs=logging.ERROR, dashboard_address=":0") as cluster, Client(cluster) as client:
             t0 = time.perf_counter()

@@ -83,6 +83,10 @@ def run_command(
             console.print(f"Dask dashboard: {progress.dashboard} ({progress.workers} worker threads)", highlight=False)
         if progress.skipped_runs:
             console.print(f"resuming: {progress.skipped_runs:,} runs already done", highlight=False)
+        if progress.versions_changed:
+            changes = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in progress.versions_changed.items())
+            errors.print(f"[yellow]warning:[/] the parts done so far were computed with other versions ({escape(changes)}); "
+                         "results may differ in the last bits", highlight=False)
         task = bar.add_task("runs", total=progress.total_runs, completed=progress.skipped_runs, failures=0)
         bar.start()
 

@@ -35,6 +35,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .plan import CampaignPlan
 
 _imported: set[str] = set()
+#: seconds between two looks at the cluster's size (the number of tasks kept in flight follows it)
+IN_FLIGHT_REFRESH = 5.0
 
 
 class CampaignFailed(CampaignError):
@@ -102,6 +104,7 @@ class CampaignProgress:
     dashboard: str | None = None
     workers: int = 0
     seconds: float = 0.0
+    versions_changed: dict | None = None  # package -> (version before, now), on a resume
 
     @property
     def failures(self) -> int:
@@ -165,7 +168,8 @@ def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None
     store = ResultStore(out)
     done = store.open(plan, resume)
     todo = [c for c in range(plan.n_chunks) if c not in done]
-    progress = CampaignProgress(total_runs=plan.n_runs, skipped_runs=sum(len(plan.chunk_runs(c)) for c in done))
+    progress = CampaignProgress(total_runs=plan.n_runs, skipped_runs=sum(len(plan.chunk_runs(c)) for c in done),
+                                versions_changed=store.versions_changed)
     if not todo:
         if on_start:
             on_start(progress)
@@ -176,17 +180,20 @@ def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None
         progress.workers = sum(client.nthreads().values())
         if on_start:
             on_start(progress)
-        in_flight_limit = 2 * max(1, progress.workers) + 2
         pending = iter(todo)
         chunk_of = {}
+        limit = {"tasks": 2 * max(1, progress.workers) + 2, "checked": time.perf_counter()}
 
         def submit(tasks):
+            if time.perf_counter() - limit["checked"] > IN_FLIGHT_REFRESH:  # workers may join or leave
+                limit["tasks"] = 2 * max(1, sum(client.nthreads().values())) + 2
+                limit["checked"] = time.perf_counter()
             for chunk in pending:
                 future = client.submit(simulate_chunk, plan, chunk, key=f"fuzzyftc-{plan.hash[:16]}-chunk-{chunk}",
                                        pure=True, retries=0)
                 chunk_of[future.key] = chunk
                 tasks.add(future)
-                if tasks.count() >= in_flight_limit:
+                if tasks.count() >= limit["tasks"]:
                     return
 
         tasks = as_completed()

@@ -100,6 +100,7 @@ class ResultStore:
         self.manifest_path = self.out / MANIFEST
         self.manifest: dict = {}
         self.done: set[int] = set()
+        self.versions_changed: dict[str, tuple] = {}  # package -> (before, now), on resume
 
     def part_path(self, chunk: int) -> Path:
         return self.results / f"part-{chunk:06d}.parquet"
@@ -139,7 +140,13 @@ class ResultStore:
                 "axes": plan.axis_keys, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "identity": plan.identity(),
             }
-        self.manifest["versions"] = package_versions()
+        versions = package_versions()
+        earlier = self.manifest.get("versions")
+        self.versions_changed = {k: (earlier.get(k), v) for k, v in versions.items()
+                                 if earlier.get(k) != v} if earlier else {}
+        if self.versions_changed:  # recorded, not refused: the parts say which versions wrote them
+            self.manifest.setdefault("earlier_versions", []).append(earlier)
+        self.manifest["versions"] = versions
         self._write_manifest()
         return set(self.done)
 
