@@ -8,10 +8,17 @@ their scenarios, while the campaign's time is everything from the first task to 
 disk (building each run's scenario, its rows, the Parquet parts, the manifest, Dask). Each
 measurement runs in a fresh process; peak memory (ru_maxrss) is the client's and each worker's.
 
-    python benchmarks/campaign_throughput.py            # 100,000 runs each way, and 10,000 (about 30 min)
+    python benchmarks/campaign_throughput.py            # 100,000 runs each way, and 10,000 (about 45 min)
     python benchmarks/campaign_throughput.py --quick    # a few hundred runs (CI smoke test)
+    python benchmarks/campaign_throughput.py --memory-series   # only the client's memory against runs done
+    python benchmarks/campaign_throughput.py --random-pair     # only the pair with a random axis, 10,000 runs
 
-Writes benchmarks/results/campaign_throughput.json.
+The memory series runs 50,000 runs of 0.1 s in chunks of 16 (3,125 parts, so that the per-chunk
+bookkeeping dominates) and samples the client's resident memory every 5,000 runs: it shows
+where the client's memory stops growing (Dask's scheduler, embedded in the client, keeps bounded
+logs of the last 1,000 transitions and events, which fill in the first thousand chunks).
+
+Writes benchmarks/results/campaign_throughput.json (campaign_memory_series.json).
 """
 
 from __future__ import annotations
@@ -97,6 +104,34 @@ def child_campaign(runs: int, chunk: int, random: bool) -> dict:
             "parts": parts, "results_mb": size}
 
 
+def current_rss_mb() -> float:
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def child_memory_series(runs: int, every: int) -> dict:
+    """The client's resident memory against runs done, for a campaign of many small chunks."""
+    from fuzzyftc.campaigns import load_plan, run_campaign
+
+    folder = Path(tempfile.mkdtemp(prefix="campaign-benchmark-"))
+    samples = []
+    try:
+        path = folder / "campaign.toml"
+        path.write_text(CAMPAIGN.format(replications=runs // 100, chunk=16, random="")
+                        .replace("[[campaign.grid]]", 'set = { "sim.T" = 0.1 }\n[[campaign.grid]]'))
+        plan = load_plan(path)
+        start = time.perf_counter()
+
+        def sample(progress, _):
+            if not samples or progress.done_runs // every > samples[-1]["runs"] // every:
+                samples.append({"runs": progress.done_runs, "rss_mb": current_rss_mb(),
+                                "seconds": time.perf_counter() - start})
+
+        run_campaign(plan, folder / "out", on_chunk=sample)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {"what": "memory series", "runs": runs, "chunk": 16, "samples": samples, "client_peak_mb": peak_mb()}
+
+
 def child_batch(runs: int, random: bool) -> dict:
     """The same runs through simulate_batch on all cores (threads), in slices of SLICE."""
     import fuzzyftc
@@ -152,17 +187,34 @@ def main(quick: bool = False) -> dict:
     print(f"campaign client peak memory: {rows[2]['client_peak_mb']:.0f} MB at {small:,} runs, "
           f"{campaign['client_peak_mb']:.0f} MB at {large:,}; workers "
           f"{max(rows[2]['worker_peak_mb']):.0f} MB and {max(campaign['worker_peak_mb']):.0f} MB")
-    summary = {"rows": rows, "throughput_ratio": ratio, "throughput_ratio_random_axis": random_ratio}
+    summary = {"rows": rows, "throughput_ratio": ratio, "throughput_ratio_random_axis": random_ratio,
+               "memory_series": memory_series(quick)}
     save("campaign_throughput", summary, quick)
     return summary
+
+
+def memory_series(quick: bool = False) -> dict:
+    runs, every = (1000, 200) if quick else (50_000, 5000)
+    series = _child("memory", runs, every)
+    print("client memory against runs done: " + ", ".join(f"{s['runs']:,}: {s['rss_mb']:.0f} MB"
+                                                          for s in series["samples"]), flush=True)
+    return series
 
 
 if __name__ == "__main__":
     if "--child" in sys.argv:
         i = sys.argv.index("--child")
         what, args = sys.argv[i + 1], [int(a) for a in sys.argv[i + 2:]]
-        result = (child_campaign(args[0], args[1], bool(args[2])) if what == "campaign"
-                  else child_batch(args[0], bool(args[1])))
+        result = {"campaign": lambda: child_campaign(args[0], args[1], bool(args[2])),
+                  "memory": lambda: child_memory_series(args[0], args[1]),
+                  "batch": lambda: child_batch(args[0], bool(args[1]))}[what]()
         print(json.dumps(result))
+    elif "--random-pair" in sys.argv:
+        pair = [_child("batch", 10_000, 1), _child("campaign", 10_000, 64, 1)]
+        print(json.dumps(pair, indent=1))
+        print(f"campaign over simulate_batch with a random axis: {pair[1]['runs_per_second'] / pair[0]['runs_per_second']:.3f}")
+        save("campaign_random_pair", pair, False)
+    elif "--memory-series" in sys.argv:
+        save("campaign_memory_series", memory_series(), False)
     else:
         main(quick="--quick" in sys.argv)

@@ -11,6 +11,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 
 import batch_throughput  # noqa: E402
+import campaign_throughput  # noqa: E402
 import cost_growth  # noqa: E402
 import single_run  # noqa: E402
 
@@ -23,3 +24,5 @@ if __name__ == "__main__":
     batch_throughput.main(quick)
     print("\n== cost growth ==")
     cost_growth.main(quick)
+    print("\n== campaign throughput against simulate_batch, and its memory ==")
+    campaign_throughput.main(quick)

@@ -38,9 +38,12 @@ def test_benchmark_scripts_run_quick(tmp_path):
     res = subprocess.run([sys.executable, str(BENCHMARKS / "run_all.py"), "--quick"], capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
-    for name in ("single_run_quick", "batch_throughput_quick", "cost_growth_quick"):
+    for name in ("single_run_quick", "batch_throughput_quick", "cost_growth_quick", "campaign_throughput_quick"):
         data = json.loads((BENCHMARKS / "results" / f"{name}.json").read_text())
         assert data
     single = json.loads((BENCHMARKS / "results" / "single_run_quick.json").read_text())
     assert single["numpy_max_state_difference"] <= 1e-6
     assert single["speedup_vs_numpy"] > 1 and single["flops_per_step"] > 0
+    campaign = json.loads((BENCHMARKS / "results" / "campaign_throughput_quick.json").read_text())
+    assert [row["runs"] for row in campaign["rows"]] == [400, 400, 200, 200, 200]
+    assert all(row["runs_per_second"] > 0 for row in campaign["rows"]) and campaign["throughput_ratio"] > 0

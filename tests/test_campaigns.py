@@ -353,3 +353,11 @@ def test_an_existing_results_folder_needs_resume(reference):
     campaign = out.parent / "campaign.toml"
     res = runner.invoke(app, ["campaign", "run", str(campaign), "--out", str(out)])
     assert res.exit_code == EXIT_BAD_INPUT and "already holds a campaign" in res.output
+
+
+def test_the_example_campaign_plans_1000_runs():
+    plan = load_plan(Path(__file__).parent.parent / "examples" / "campaign.toml")
+    assert plan.n_runs == 1000 and plan.n_chunks == 40
+    assert plan.axis_keys == ["faults.0.value", "controller.kind", "faults.0.start"]
+    starts = [plan.run_point(i).values["faults.0.start"] for i in range(0, 1000, 37)]
+    assert all(3.0 <= s < 8.0 for s in starts) and len(set(starts)) == len(starts)

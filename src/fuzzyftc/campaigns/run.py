@@ -136,6 +136,12 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         yield client
 
 
+def _in_flight(threads: int) -> int:
+    """Tasks to keep submitted: two per worker thread (one running, one queued behind it, so that
+    no worker waits for the client) and two spare; bounded, so memory does not grow with runs."""
+    return 2 * max(1, threads) + 2
+
+
 def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
                  resume: bool = False, on_start: Callable[[CampaignProgress], None] | None = None,
                  on_chunk: Callable[[CampaignProgress, int], None] | None = None) -> CampaignProgress:
@@ -182,18 +188,18 @@ def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None
             on_start(progress)
         pending = iter(todo)
         chunk_of = {}
-        limit = {"tasks": 2 * max(1, progress.workers) + 2, "checked": time.perf_counter()}
+        in_flight, looked = _in_flight(progress.workers), time.perf_counter()
 
         def submit(tasks):
-            if time.perf_counter() - limit["checked"] > IN_FLIGHT_REFRESH:  # workers may join or leave
-                limit["tasks"] = 2 * max(1, sum(client.nthreads().values())) + 2
-                limit["checked"] = time.perf_counter()
+            nonlocal in_flight, looked
+            if time.perf_counter() - looked > IN_FLIGHT_REFRESH:  # workers may have joined or left
+                in_flight, looked = _in_flight(sum(client.nthreads().values())), time.perf_counter()
             for chunk in pending:
                 future = client.submit(simulate_chunk, plan, chunk, key=f"fuzzyftc-{plan.hash[:16]}-chunk-{chunk}",
-                                       pure=True, retries=0)
+                                       pure=True)
                 chunk_of[future.key] = chunk
                 tasks.add(future)
-                if tasks.count() >= limit["tasks"]:
+                if tasks.count() >= in_flight:
                     return
 
         tasks = as_completed()

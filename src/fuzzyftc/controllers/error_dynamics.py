@@ -10,6 +10,7 @@ is needed.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -43,9 +44,18 @@ def lyapunov_matrix(K, Q) -> np.ndarray:
         If ``A`` is not Hurwitz or ``Q`` is not symmetric positive definite; the message gives
         the eigenvalues.
     """
+    Q = np.asarray(Q, dtype=float)
+    K = np.atleast_1d(np.asarray(K, dtype=float))
+    return _lyapunov_matrix(tuple(K.tolist()), Q.shape, tuple(Q.ravel().tolist())).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _lyapunov_matrix(K: tuple, q_shape: tuple, q_values: tuple) -> np.ndarray:
+    # pure in (K, Q); validating and compiling a scenario solve it several times, and a campaign
+    # validates thousands of scenarios with the same gains (a third of a validation, measured)
     A = companion_matrix(K)
     n = A.shape[0]
-    Q = np.asarray(Q, dtype=float)
+    Q = np.asarray(q_values, dtype=float).reshape(q_shape)
     if Q.ndim == 0:
         Q = float(Q) * np.eye(n)
     if Q.shape != (n, n):
