@@ -13,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")  # figures are written to files; no display is needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm, Normalize  # noqa: E402
 
 COLUMNS = 4
 
@@ -35,6 +36,10 @@ def plot_bands(bands, metrics: list[str], x_label: str, path, *, categorical: bo
     fig, axes = plt.subplots(rows, COLUMNS, figsize=(3.3 * COLUMNS, 2.5 * rows), squeeze=False)
     categories = list(dict.fromkeys(bands["x"])) if categorical else None
     for ax, metric in zip(axes.flat, metrics):
+        shown = bands[[f"{metric}|q{q}" for q in (10, 50, 90)]].to_numpy(float)
+        shown = shown[np.isfinite(shown)]
+        if shown.size and shown.min() > 0 and shown.max() > 100 * shown.min():
+            ax.set_yscale("log")  # controllers a hundred times apart: each stays readable
         for group, frame in bands.groupby("group", sort=False):
             x = np.array([categories.index(v) for v in frame["x"]]) if categorical else frame["x"].to_numpy(float)
             median = frame[f"{metric}|q50"].to_numpy(float)
@@ -65,14 +70,19 @@ def plot_bands(bands, metrics: list[str], x_label: str, path, *, categorical: bo
 
 def plot_heat_maps(panels, row_label: str, col_label: str, path, *, title: str):
     """A row of heat maps, one per ``(caption, rows, cols, values, fmt, cmap, limits)`` in ``panels``
-    (``limits``: ``(vmin, vmax)`` of the colour scale, or None for the data's range), every cell
-    annotated; NaN cells (no completed run) are blank and marked."""
+    (``limits``: ``(vmin, vmax)`` of the colour scale, or None for the data's range, logarithmic
+    where it spans more than a factor of 100), every cell annotated; NaN cells (no completed run)
+    are blank and marked."""
     fig, axes = plt.subplots(1, len(panels), figsize=(0.9 * max(len(p[2]) for p in panels) * len(panels) + 3.5 * len(panels),
                                                       0.45 * max(len(p[1]) for p in panels) + 2.2), squeeze=False)
     for ax, (caption, rows, cols, values, fmt, cmap, limits) in zip(axes.flat, panels):
         values = np.asarray(values, dtype=float)
-        vmin, vmax = limits or (None, None)
-        image = ax.imshow(np.ma.masked_invalid(values), cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
+        finite = values[np.isfinite(values)]
+        if limits is None and finite.size and finite.min() > 0 and finite.max() > 100 * finite.min():
+            norm = LogNorm(finite.min(), finite.max())  # cells a hundred times apart: each stays readable
+        else:
+            norm = Normalize(*(limits or (None, None)))
+        image = ax.imshow(np.ma.masked_invalid(values), cmap=cmap, aspect="auto", norm=norm)
         ax.set_xticks(range(len(cols)), [str(c) for c in cols], rotation=30, ha="right", fontsize=7)
         ax.set_yticks(range(len(rows)), [str(r) for r in rows], fontsize=7)
         ax.set_xlabel(col_label, fontsize=8)

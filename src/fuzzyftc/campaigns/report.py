@@ -4,8 +4,8 @@ Sections: the campaign and its outcome (runs completed, diverged, raised); the r
 divergence, of errors and of never recovering against each axis, per controller; every metric
 against each axis as the median with 25-75 % and 10-90 % bands, per controller, over the runs
 that completed (a random axis is cut into deciles); heat maps over two grid axes of the headline
-metric's median and of the divergence rate; the worst runs, each with the command that
-reproduces it.
+metric's median and of the divergence rate; the runs that raised, those that diverged and the
+five worst completed runs of each controller, each with the command that reproduces it.
 
 "Per controller" groups by the axis named ``controller.kind`` or ``controller`` when the campaign
 has one; otherwise every run is one group. Quantiles skip non-finite values (a recovery time of
@@ -26,6 +26,7 @@ from .storage import RUN_COLUMNS, STATUS_COLUMNS, ResultStore, read_manifest
 QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9)
 BINS = 10  # a random axis is cut into this many quantile bins
 WORST = 15
+WORST_PER_GROUP = 5
 MAX_HEAT_MAP_PAIRS = 3
 
 
@@ -144,12 +145,19 @@ class _Campaign:
             f"avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS d "
             f"FROM (SELECT {self.group_sql()} AS g, * FROM runs) {where} GROUP BY r, c").df()
 
-    def worst(self, condition: str, order: str):
+    def worst(self, condition: str, order: str, per_group: int | None = None):
+        """The first runs by ``order`` that meet ``condition`` (``per_group``: that many per
+        controller), and how many meet it."""
         keys = ", ".join(_q(k) for k in self.plan.axis_keys)
         columns = f"run, {keys + ', ' if keys else ''}diverged_at, error, {_q(self.headline)}"
-        frame = self.con.execute(f"SELECT {columns} FROM runs WHERE {condition} ORDER BY {order} LIMIT {WORST}").df()
-        total = self.con.execute(f"SELECT count(*) FROM runs WHERE {condition}").fetchone()[0]
-        return frame, total
+        source = f"(SELECT {self.group_sql()} AS g, * FROM runs) WHERE {condition}"
+        if per_group:
+            query = (f"SELECT {columns} FROM {source} QUALIFY row_number() OVER (PARTITION BY g ORDER BY {order}) "
+                     f"<= {per_group} ORDER BY g, {order}")
+        else:
+            query = f"SELECT {columns} FROM {source} ORDER BY {order} LIMIT {WORST}"
+        total = self.con.execute(f"SELECT count(*) FROM {source}").fetchone()[0]
+        return self.con.execute(query).df(), total
 
 
 def _command(out: Path, run: int) -> str:
@@ -271,16 +279,18 @@ def write_report(out: str | Path) -> Path:
         body.append("<h2>The worst runs</h2>")
         body.append("<p class='small'>Each reruns alone, to the same metrics, with the command beside it.</p>")
         h = _q(campaign.headline)
-        for title, condition, order in (
-                ("Runs that raised", "error IS NOT NULL", "run"),
-                ("Runs that diverged (earliest first)", "diverged_at IS NOT NULL", "diverged_at, run"),
+        for title, condition, order, per_group in (
+                ("Runs that raised", "error IS NOT NULL", "run", None),
+                ("Runs that diverged (earliest first)", "diverged_at IS NOT NULL", "diverged_at, run", None),
                 (f"Completed runs with the largest {campaign.headline}", f"bounded AND {h} IS NOT NULL",
-                 f"{h} DESC, run")):
-            frame, total = campaign.worst(condition, order)
+                 f"{h} DESC, run", WORST_PER_GROUP)):
+            frame, total = campaign.worst(condition, order, per_group)
             if not total:
                 body.append(f"<h3>{escape(title)}: none</h3>")
                 continue
-            body.append(f"<h3>{escape(title)}: {total:,}{f' (the first {WORST} shown)' if total > WORST else ''}</h3>")
+            shown = (f" (the {per_group} worst per controller)" if per_group else
+                     f" (the first {WORST} shown)" if total > WORST else "")
+            body.append(f"<h3>{escape(title)}: {total:,}{shown}</h3>")
             body.append(_worst_table(out, campaign, frame))
     html = (f"<!doctype html>\n<html lang='en'><head><meta charset='utf-8'><title>fuzzyftc campaign "
             f"{escape(plan.spec.name)}</title><style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n")
