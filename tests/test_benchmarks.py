@@ -40,7 +40,8 @@ def test_benchmark_scripts_run_quick(tmp_path):
     res = subprocess.run([sys.executable, str(BENCHMARKS / "run_all.py"), "--quick"], capture_output=True,
                          text=True, timeout=600, env=env)
     assert res.returncode == 0, res.stderr[-2000:]
-    for name in ("single_run_quick", "batch_throughput_quick", "cost_growth_quick", "controllers_quick"):
+    for name in ("single_run_quick", "batch_throughput_quick", "cost_growth_quick", "controllers_quick",
+                 "campaign_throughput_quick"):
         data = json.loads((tmp_path / f"{name}.json").read_text())
         assert data
     controllers = json.loads((tmp_path / "controllers_quick.json").read_text())
@@ -51,3 +52,6 @@ def test_benchmark_scripts_run_quick(tmp_path):
     single = json.loads((tmp_path / "single_run_quick.json").read_text())
     assert single["numpy_max_state_difference"] <= 1e-6
     assert single["speedup_vs_numpy"] > 1 and single["flops_per_step"] > 0
+    campaign = json.loads((BENCHMARKS / "results" / "campaign_throughput_quick.json").read_text())
+    assert [row["runs"] for row in campaign["rows"]] == [400, 400, 200, 200, 200]
+    assert all(row["runs_per_second"] > 0 for row in campaign["rows"]) and campaign["throughput_ratio"] > 0
