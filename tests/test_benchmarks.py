@@ -52,6 +52,6 @@ def test_benchmark_scripts_run_quick(tmp_path):
     single = json.loads((tmp_path / "single_run_quick.json").read_text())
     assert single["numpy_max_state_difference"] <= 1e-6
     assert single["speedup_vs_numpy"] > 1 and single["flops_per_step"] > 0
-    campaign = json.loads((BENCHMARKS / "results" / "campaign_throughput_quick.json").read_text())
+    campaign = json.loads((tmp_path / "campaign_throughput_quick.json").read_text())
     assert [row["runs"] for row in campaign["rows"]] == [400, 400, 200, 200, 200]
     assert all(row["runs_per_second"] > 0 for row in campaign["rows"]) and campaign["throughput_ratio"] > 0

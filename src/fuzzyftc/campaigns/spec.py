@@ -35,13 +35,14 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..scenarios.loader import _format_location
+from ..scenarios.loader import ScenarioError, _format_location
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 
 
-class CampaignError(Exception):
-    """A campaign that cannot be read, planned or continued; the message names the key."""
+class CampaignError(ScenarioError):
+    """A campaign that cannot be read, planned or continued; the message names the key (a
+    :class:`~fuzzyftc.ScenarioError`, so a ``ValueError``: the one boundary for input)."""
 
 
 class _Table(BaseModel):

@@ -41,7 +41,7 @@ FORMAT = 1
 PART = re.compile(r"^part-(\d+)\.parquet$")
 #: the columns before the axes and metrics
 RUN_COLUMNS = ("run", "replication", "seed")
-STATUS_COLUMNS = ("bounded", "diverged_at", "error")
+STATUS_COLUMNS = ("outcome", "bounded", "diverged_at", "error")
 VERSIONED = ("fuzzyftc", "numpy", "numba", "scipy", "pydantic", "pyarrow", "dask", "distributed")
 
 
@@ -201,13 +201,15 @@ def chunk_table(plan: "CampaignPlan", points: list["RunPoint"], summaries: dict[
                "seed": pa.array([p.seed for p in points], pa.int64())}
     for key, values in zip(plan.axis_keys, zip(*[plan.columns(p).values() for p in points])):
         columns[key] = pa.array(list(values), _axis_type(kinds[key]))
-    status = {"bounded": pa.bool_(), "diverged_at": pa.float64()}
+    status = {"outcome": pa.string(), "bounded": pa.bool_(), "diverged_at": pa.float64()}
     for name, kind in status.items():
         columns[name] = (metrics.column(name).cast(kind) if name in metrics.column_names
                          else pa.nulls(len(runs), kind))
-    columns["error"] = pa.array([errors.get(r) for r in runs], pa.string())
+    # a run that raised, or whose plant failed inside the loop (outcome plant_error), says why
+    failures = (metrics.column("failure").to_pylist() if "failure" in metrics.column_names else [None] * len(runs))
+    columns["error"] = pa.array([errors.get(r) or failure for r, failure in zip(runs, failures)], pa.string())
     for name in metrics.column_names:
-        if name not in status:
+        if name not in status and name != "failure":
             column = metrics.column(name)
             columns[name] = column if column.type in (pa.bool_(), pa.float64()) else column.cast(pa.float64())
     return pa.table(columns)
