@@ -9,9 +9,6 @@ previous contents).
 
 from __future__ import annotations
 
-import hashlib
-import importlib
-import importlib.util
 import sys
 from pathlib import Path
 from typing import Annotated, Literal, Optional, get_args, get_origin
@@ -70,24 +67,13 @@ def _import_modules(modules):
     ``json.py`` does not replace the standard module; whatever it raises, ``sys.exit`` included,
     is one line and exit code 2.
     """
+    from .modules import import_user_module
+
     for spec in modules or []:
         try:
-            if spec.endswith(".py"):
-                path = Path(spec)
-                if not path.is_file():
-                    _fail(f"--module {spec}: no such file")
-                digest = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
-                name = f"fuzzyftc_user_module_{path.stem if path.stem.isidentifier() else 'file'}_{digest}"
-                module_spec = importlib.util.spec_from_file_location(name, path)
-                module = importlib.util.module_from_spec(module_spec)
-                sys.modules[name] = module
-                try:
-                    module_spec.loader.exec_module(module)
-                except BaseException:
-                    sys.modules.pop(name, None)
-                    raise
-            else:
-                importlib.import_module(spec)
+            import_user_module(spec)
+        except FileNotFoundError:
+            _fail(f"--module {spec}: no such file")
         except typer.Exit:
             raise
         except SystemExit as exc:

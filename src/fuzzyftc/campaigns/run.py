@@ -15,11 +15,8 @@ thread each. ``scheduler="tcp://host:8786"`` uses an existing cluster (``dask sc
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import logging
 import os
-import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -34,7 +31,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .plan import CampaignPlan
 
-_imported: set[str] = set()
 #: seconds between two looks at the cluster's size (the number of tasks kept in flight follows it)
 IN_FLIGHT_REFRESH = 5.0
 
@@ -46,18 +42,10 @@ class CampaignFailed(CampaignError):
 def import_modules(modules) -> None:
     """Import the modules or ``.py`` files that register a campaign's plants or controllers
     (once per process; on a remote worker the same path must exist)."""
+    from ..modules import import_user_module
+
     for spec in modules:
-        if spec in _imported:
-            continue
-        if spec.endswith(".py"):
-            path = Path(spec)
-            module_spec = importlib.util.spec_from_file_location(path.stem, path)
-            module = importlib.util.module_from_spec(module_spec)
-            sys.modules[path.stem] = module
-            module_spec.loader.exec_module(module)
-        else:
-            importlib.import_module(spec)
-        _imported.add(spec)
+        import_user_module(spec)
 
 
 def _error_text(exc: BaseException) -> str:
