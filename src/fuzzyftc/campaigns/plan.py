@@ -97,6 +97,7 @@ class CampaignPlan:
 
     @property
     def axis_keys(self) -> list[str]:
+        """The dotted keys of the grid axes, then of the random axes: the axis columns of the results."""
         return [a.key for a in self.spec.grid] + [a.key for a in self.spec.random]
 
     def axis_kinds(self) -> dict[str, str]:
@@ -139,6 +140,7 @@ class CampaignPlan:
         return row
 
     def run_name(self, run: int) -> str:
+        """The scenario name of run ``run``: ``<campaign>-run-<run>``."""
         return f"{self.spec.name}-run-{run}"
 
     def raw_scenario(self, point: RunPoint) -> dict:

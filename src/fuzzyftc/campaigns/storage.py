@@ -169,6 +169,7 @@ class ResultStore:
 
 
 def read_manifest(out: str | Path) -> dict:
+    """The manifest of the campaign results in ``out`` (``CampaignError`` if it is not one)."""
     path = Path(out) / MANIFEST
     if not path.is_file():
         raise CampaignError(f"{out}: not a campaign results folder (no {MANIFEST})")

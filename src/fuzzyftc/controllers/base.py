@@ -106,6 +106,7 @@ class Controller:
         return ()
 
     def initial_states(self, config: ControllerConfig, scenario, plant) -> np.ndarray:
+        """The initial values of :meth:`states`, in order (zeros unless the controller says otherwise)."""
         return np.zeros(sum(b.size for b in self.states(config, plant)))
 
     def pack(self, config: ControllerConfig, scenario, plant) -> tuple:
@@ -146,6 +147,7 @@ def register_controller(controller: Controller, *, replace: bool = False) -> Con
 
 
 def get_controller(kind: str) -> Controller:
+    """The registered controller of ``kind`` (``KeyError`` naming the known kinds otherwise)."""
     try:
         return _REGISTRY[kind]
     except KeyError:
@@ -153,6 +155,7 @@ def get_controller(kind: str) -> Controller:
 
 
 def controller_kinds() -> list[str]:
+    """The names of the registered controller kinds, sorted."""
     return sorted(_REGISTRY)
 
 

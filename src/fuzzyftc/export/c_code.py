@@ -75,10 +75,12 @@ class CController:
 
     @property
     def header_name(self) -> str:
+        """The header's file name, ``<prefix>_controller.h``."""
         return f"{self.prefix}_controller.h"
 
     @property
     def source_name(self) -> str:
+        """The source's file name, ``<prefix>_controller.c``."""
         return f"{self.prefix}_controller.c"
 
     def ram(self, long_size: int = 8) -> dict:

@@ -118,6 +118,7 @@ class ClosedLoopCheck:
 
     @property
     def max_difference(self) -> float:
+        """The largest of the state, command and applied-input differences."""
         return max(self.max_state_difference, self.max_command_difference, self.max_applied_difference)
 
 

@@ -34,11 +34,13 @@ class ExportedFiles:
 
     @property
     def compile_command(self) -> str:
+        """The command that compiles the controller with the replay program."""
         p = self.generated.prefix
         return f"cc {COMPILE_FLAGS} {p}_controller.c {p}_replay.c -lm -o {p}_replay"
 
     @property
     def run_command(self) -> str:
+        """The command that replays the recorded trajectory through the compiled controller."""
         p = self.generated.prefix
         return f"./{p}_replay {p}_trajectory.csv"
 

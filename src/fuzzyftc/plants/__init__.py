@@ -26,6 +26,7 @@ def register_plant(plant: Plant, *, replace: bool = False, check: bool = True) -
 
 
 def get_plant(name: str) -> Plant:
+    """The registered plant called ``name`` (``KeyError`` naming the known ones otherwise)."""
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -33,6 +34,7 @@ def get_plant(name: str) -> Plant:
 
 
 def plant_names() -> list[str]:
+    """The names of the registered plants, sorted."""
     return sorted(_REGISTRY)
 
 

@@ -204,6 +204,7 @@ class Plant:
 
     @property
     def n_states(self) -> int:
+        """Number of states, ``sum(orders)``."""
         return int(sum(self.orders))
 
     @functools.cached_property
@@ -213,6 +214,7 @@ class Plant:
 
     @property
     def output_names(self) -> tuple[str, ...]:
+        """``y1, ..., yq``: the outputs, ``y_i = x_i1``."""
         return tuple(f"y{i + 1}" for i in range(self.q))
 
     def pack(self, params: dict[str, float | str]) -> PlantArrays:

@@ -204,6 +204,7 @@ class RunControl:
 
     @property
     def cancelled(self) -> bool:
+        """Whether :meth:`cancel` was called."""
         return bool(self.status[CANCEL])
 
     @property

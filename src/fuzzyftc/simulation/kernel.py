@@ -286,6 +286,10 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
     n_rk = size if mode == CONTINUOUS else controller_offset
     states_of_Z, states_of_Zs = Z[controller_offset:], Zs[controller_offset:]
     f_bits = work.f_buffer.view(np.int64)
+    # the controller's rates at each stage, as views made once: a slice made in the loop costs
+    # reference-count calls even on unmanaged arrays (2 % of a paper-case3 run, measured)
+    stage_rates = (dZ[0, controller_offset:], dZ[1, controller_offset:], dZ[2, controller_offset:],
+                   dZ[3, controller_offset:])
     rk4_weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
     euler_weights = (dt, 0.0, 0.0, 0.0)
 
@@ -312,7 +316,7 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
             _references(ts, reference, orders, same_reference, yd)
             for i in range(q):
                 uf[i] = Zc[filter_offset + i * nf]
-            controller_output(controller, stage, h, ts, z, uf, yd, states, dZ[stage, controller_offset:], u, plant)
+            controller_output(controller, stage, h, ts, z, uf, yd, states, stage_rates[stage], u, plant)
             _limit(u, loop.limit, us)
             _apply_actuator_faults(ts, t, Zc, n, us, loop.actuator, loop.programs, work.actuator_latch, latch,
                                    work.variables, work.stack, work.rho, work.ubar, ua)

@@ -77,6 +77,7 @@ class SimulationResult:
     @classmethod
     def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs,
                   final_states=None, outcome: str = "completed", failure: str | None = None) -> "SimulationResult":
+        """The result of a run from the kernel's logs and accumulators (used by the engine)."""
         dt = compiled.scenario.sim.dt
         rows = (n_valid - 1) // log_every + 1 if n_valid else 0
         t = (np.arange(rows) * log_every) * dt  # t_k = k dt, as the kernel computes it
@@ -104,6 +105,7 @@ class SimulationResult:
 
     @property
     def diverged(self) -> bool:
+        """Whether the run diverged (a non-finite value or a state beyond ``sim.divergence_bound``)."""
         return self.diverged_at is not None
 
     @property
@@ -171,11 +173,13 @@ class RunSummary:
     @classmethod
     def from_accumulators(cls, compiled, n_valid: int, outputs, inputs, final_states=None,
                           outcome: str = "completed", failure: str | None = None) -> "RunSummary":
+        """The summary of a metrics-only run from the kernel's accumulators (used by the engine)."""
         return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid, outcome), n_valid,
                    (outputs, inputs), final_states or {}, outcome, failure)
 
     @property
     def diverged(self) -> bool:
+        """Whether the run diverged (a non-finite value or a state beyond ``sim.divergence_bound``)."""
         return self.diverged_at is not None
 
     def metrics(self) -> dict:
