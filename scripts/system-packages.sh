@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The system packages the tests need beyond Python's: Debian's Chromium, which the browser tests
-# drive headless through Playwright (never a browser downloaded by a test tool).
+# drive headless through Playwright at /usr/bin/chromium (never a browser downloaded by a test tool).
+# CHROMIUM_PATH names another place to look for it (the tests of this script use it).
 set -euo pipefail
-if ! command -v chromium >/dev/null 2>&1; then
+if [ ! -x "${CHROMIUM_PATH:-/usr/bin/chromium}" ]; then
   echo "installing Debian's chromium for the browser tests" >&2
   if [ "$(id -u)" -eq 0 ]; then apt=(apt-get); else apt=(sudo apt-get); fi
   "${apt[@]}" update -qq

@@ -1,6 +1,10 @@
 """Determinism (same scenario and seed -> identical bits) and divergence detection (SPEC 5)."""
 
+import hashlib
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -18,6 +22,29 @@ def arrays_equal(a, b):
     assert a.signals.keys() == b.signals.keys()
     for name in a.signals:
         assert np.array_equal(a.signals[name], b.signals[name]), name
+
+
+RUN_AND_HASH = """
+import hashlib, sys, fuzzyftc
+scenario = fuzzyftc.load_scenario("paper-case3")
+single = fuzzyftc.simulate(scenario)
+batch = fuzzyftc.simulate_batch([scenario, scenario.replace({"seed": scenario.seed + 1})])
+print(hashlib.sha1(single.x.tobytes()).hexdigest(), hashlib.sha1(batch[0].x.tobytes()).hexdigest())
+"""
+
+
+def test_compiled_and_cached_loops_give_the_same_bits(tmp_path):
+    # the first process compiles the loop and writes it to an empty cache, the second loads it:
+    # a run's bits must not depend on which (they did while the loop was built with reassociation)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = [subprocess.run([sys.executable, "-c", RUN_AND_HASH], env=env, capture_output=True, text=True,
+                           timeout=600) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr
+    assert any((tmp_path / "cache").rglob("*closed_loop*.nbc"))  # the second process had a cache to load
+    compiled, cached = (run.stdout.split() for run in runs)
+    here = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3"))
+    assert compiled == cached == [hashlib.sha1(here.x.tobytes()).hexdigest()] * 2
 
 
 @pytest.mark.parametrize("preset", ["paper-case1", "paper-case3"])

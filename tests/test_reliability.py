@@ -410,7 +410,7 @@ def test_7_readme_test_command_sets_up_what_the_tests_need(tmp_path):
     assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
     script = (ROOT / "scripts" / "test.sh").read_text()
     assert "scripts/system-packages.sh" in script and "pytest" in script and "pip install" in script
-    # with no chromium on the PATH, system-packages.sh installs Debian's; with one, it does nothing
+    # with no chromium at its place, system-packages.sh installs Debian's; with one, it does nothing
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     log = tmp_path / "calls"
@@ -418,7 +418,7 @@ def test_7_readme_test_command_sets_up_what_the_tests_need(tmp_path):
         (bin_dir / tool).write_text(f"#!/bin/sh\necho {tool} \"$@\" >> {log}\n")
         (bin_dir / tool).chmod(0o755)
     (bin_dir / "id").symlink_to("/usr/bin/id")
-    env = {"PATH": str(bin_dir), "HOME": str(tmp_path)}  # nothing else: no chromium to find
+    env = {"PATH": str(bin_dir), "HOME": str(tmp_path), "CHROMIUM_PATH": str(bin_dir / "chromium")}
     subprocess.run(["/bin/bash", str(ROOT / "scripts" / "system-packages.sh")], env=env, check=True,
                    capture_output=True)
     calls = log.read_text()

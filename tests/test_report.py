@@ -1,7 +1,6 @@
 """`fuzzyftc reproduce` end to end, and report.html opened in headless Chromium (Playwright)."""
 
 import json
-import shutil
 
 import pytest
 from playwright.sync_api import sync_playwright
@@ -9,7 +8,7 @@ from typer.testing import CliRunner
 
 from fuzzyftc.cli import app
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM = "/usr/bin/chromium"  # Debian's package (scripts/system-packages.sh), never a downloaded browser
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 

@@ -66,9 +66,12 @@ from .numba_internals import unmanaged
 from .structures import (CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME,
                          OUTCOME, PLANT_ERROR, PROGRESS, STATUS_EVERY, UNWRITTEN_BITS, Work)
 
-# Reassociation lets LLVM vectorise the reductions (w^T theta) and contract a*b + c into FMAs;
-# no-NaN/no-inf assumptions are deliberately left out, so divergence checks stay exact.
-FAST = {"reassoc", "contract", "nsz"}
+# Only contraction of a*b + c into FMAs. Reassociation is left out on purpose: with it, LLVM's
+# choice of vector width for a reduction differed between the loop compiled in memory and the
+# same loop loaded from Numba's disk cache, so a run's bits depended on whether the cache was
+# warm (tests/test_determinism.py checks both ways agree). No-NaN/no-inf assumptions are left
+# out too, so divergence checks stay exact.
+FAST = {"contract"}
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 
 
