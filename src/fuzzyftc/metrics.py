@@ -162,7 +162,7 @@ def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float
                 "recovered": None if recovery is None else math.isfinite(recovery),
             })
         per_output[name] = entry
-    per_input = {}
+    per_input: dict[str, dict] = {}
     for name, row in zip(input_names, inputs):
         entry = {
             "u_peak": float(row[PEAK_U]) if samples else None,

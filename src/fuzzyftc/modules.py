@@ -34,6 +34,8 @@ def import_user_module(spec: str) -> ModuleType:
             raise FileNotFoundError(f"no such file: {spec}")
         name = private_name(path)
         module_spec = importlib.util.spec_from_file_location(name, path)
+        if module_spec is None or module_spec.loader is None:
+            raise ImportError(f"{spec}: not a Python module that can be loaded")
         module = importlib.util.module_from_spec(module_spec)
         sys.modules[name] = module
         try:

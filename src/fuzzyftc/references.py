@@ -12,11 +12,13 @@ a constant): the error vector ``[e, e', ..., e^(n-1)]`` (5)-(7) needs them exact
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import numba
 import numpy as np
 
-KINDS = ("sine", "constant")
+Kind = Literal["sine", "constant"]
+KINDS = get_args(Kind)
 SINE, CONSTANT = range(2)
 # columns of the packed (q, 5) reference array
 KIND, AMPLITUDE, FREQUENCY, PHASE, OFFSET = range(5)

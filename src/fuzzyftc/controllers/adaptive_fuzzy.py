@@ -14,7 +14,7 @@ dead zone) are :mod:`fuzzyftc.fuzzy.adaptive`, the same code DAFFTTC runs. Logge
 
 from __future__ import annotations
 
-from typing import Any, Literal, NamedTuple
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -73,8 +73,8 @@ class AdaptiveFuzzy(Controller):
     kind = "adaptive-fuzzy"
     description = "the same fuzzy approximator without fault-tolerant terms: u = w^T theta, theta' = gamma s w"
     Config = AdaptiveFuzzyConfig
-    Data = AdaptiveFuzzyData
-    signals = ("s", "theta_norm")
+    Data: ClassVar[type] = AdaptiveFuzzyData
+    signals: ClassVar[tuple[str, ...]] = ("s", "theta_norm")
     uses_fuzzy = True
 
     def resolve(self, config, plant):

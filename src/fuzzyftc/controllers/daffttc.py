@@ -48,7 +48,7 @@ from ..fuzzy.adaptive import (E_MODIFICATION, LEAKAGES, SIGMA_MODIFICATION, Fuzz
 from .adaptive_fuzzy import AdaptiveFuzzy, AdaptiveFuzzyConfig, pack_fuzzy_law
 from .base import StateBlock, finite_or_inf, tracking_error
 from .error_dynamics import sliding_variable
-from .switching import SWITCHING, switching_function
+from .switching import SWITCHING, Switching, switching_function
 
 
 class DaffttcConfig(AdaptiveFuzzyConfig):
@@ -61,12 +61,12 @@ class DaffttcConfig(AdaptiveFuzzyConfig):
     matrix, or a list of either, one per subsystem.
     """
 
-    kind: Literal["daffttc"] = "daffttc"
+    kind: Literal["daffttc"] = "daffttc"  # type: ignore[assignment]  # each kind names itself
     eta: Positive = Field(1.5, description="adaptation gain of eps_hat, eq. (17) (Table 3, A3)")
     delta0: Positive = Field(1.5, description="decay rate of sigma, eq. (18) (Table 3, A3)")
     eps_hat0: NonNegative = Field(0.0, description="initial eps_hat (Table 3)")
     sigma0: Real = Field(1.5, description="initial sigma (Table 3)")
-    robust_term: Literal[SWITCHING] = Field("sign", description="switching function of the robust term (15): the "
+    robust_term: Switching = Field("sign", description="switching function of the robust term (15): the "
                                                                 "paper's sign, or sat/tanh with a boundary layer")
     # see docs/reproduction.md: 0.05 still chatters at dt = 0.01
     boundary_width: Positive = Field(2.0, description="boundary-layer width phi of sat/tanh")

@@ -22,7 +22,7 @@ States integrated by the loop: ``integral`` (I, q), ``derivative_filter`` (w, q)
 from __future__ import annotations
 
 import math
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -30,7 +30,8 @@ from pydantic import Field, model_validator
 from ..config_types import Positive, RealOrList
 from .base import Controller, ControllerConfig, StateBlock, per_subsystem
 
-ANTI_WINDUP = ("back-calculation", "clamping", "none")
+AntiWindup = Literal["back-calculation", "clamping", "none"]
+ANTI_WINDUP = get_args(AntiWindup)
 BACK_CALCULATION, CLAMPING, NO_ANTI_WINDUP = range(3)
 
 
@@ -43,7 +44,7 @@ class PidConfig(ControllerConfig):
     ki: RealOrList = Field(50.0, description="integral gain, >= 0")
     kd: RealOrList = Field(20.0, description="derivative gain, >= 0")
     derivative_filter: Positive = Field(50.0, description="bandwidth N of the derivative's first-order filter [rad/s]")
-    anti_windup: Literal[ANTI_WINDUP] = Field("back-calculation", description="what the integrator does while the "
+    anti_windup: AntiWindup = Field("back-calculation", description="what the integrator does while the "
                                                                               "actuator limit saturates the command")
     tracking_time: Positive | None = Field(None, description="back-calculation time constant T_t [s]; none: "
                                                              "sqrt(kd/ki)")

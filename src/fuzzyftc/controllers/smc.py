@@ -24,7 +24,7 @@ from pydantic import Field
 
 from ..config_types import NonNegative, Positive
 from .base import Controller, ControllerConfig, tracking_error
-from .switching import SWITCHING, switching_function
+from .switching import SWITCHING, Switching, switching_function
 
 
 class SmcConfig(ControllerConfig):
@@ -35,7 +35,7 @@ class SmcConfig(ControllerConfig):
     gain: Positive = Field(30.0, description="switching gain k")
     boundary_width: Positive = Field(0.2, description="boundary-layer width phi")
     proportional: NonNegative = Field(10.0, description="linear gain k_s on s")
-    switching: Literal[SWITCHING] = Field("sat", description="switching function: sat, tanh or the discontinuous sign")
+    switching: Switching = Field("sat", description="switching function: sat, tanh or the discontinuous sign")
 
 
 class SmcData(NamedTuple):

@@ -8,10 +8,12 @@ replacements (Slotine and Li, *Applied Nonlinear Control*, 1991, Sec. 7.2).
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import numba
 
-SWITCHING = ("sign", "sat", "tanh")
+Switching = Literal["sign", "sat", "tanh"]
+SWITCHING = get_args(Switching)
 SIGN, SAT, TANH = range(3)
 
 

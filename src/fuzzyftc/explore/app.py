@@ -24,7 +24,7 @@ import threading
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
-from typing import Any, get_args, get_origin
+from typing import Any, cast, get_args, get_origin
 
 import pandas  # noqa: F401  (metrics_frame's; imported here, not at the first run's metrics)
 import panel as pn
@@ -48,7 +48,7 @@ OPEN_SECTIONS = ("faults", "controller", "sim")
 NEW_ITEMS = {"faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 0.0},
              "sensor_faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 0.0}}
 #: Kind-specific fields of list entries: only the fields of the entry's kind are shown.
-KIND_FIELDS = {ActuatorFaultConfig: ACTUATOR_FAULT_FIELDS}
+KIND_FIELDS: dict[type[BaseModel], dict[str, tuple[set[str], set[str]]]] = {ActuatorFaultConfig: ACTUATOR_FAULT_FIELDS}
 #: Steps a run may have here: the loop draws the disturbance of every step before it starts.
 MAX_STEPS = 10_000_000
 #: Runs of at most this many steps run while the edit's callback waits (a few milliseconds,
@@ -284,7 +284,7 @@ class Explorer:
             if get_origin(annotation) is list:
                 objects += self._list_items(key, get_args(annotation)[0])
             else:
-                objects += self._controls_of(target, key, annotation)
+                objects += self._controls_of(target, key, cast(type[BaseModel], annotation))  # a section
         body.objects = objects
 
     def _list_items(self, key: str, model: type[BaseModel]) -> list:
@@ -388,7 +388,8 @@ class Explorer:
     def _route_target(self, target: str, lines: list[str]) -> list[str]:
         """Put each message beside the control or section whose key it names; returns the
         messages that concern ``target`` (B's sections other than its controller are A's)."""
-        registry = {key: item for (t, key), item in [*self.slots.items(), *self.controls.items()] if t == target}
+        entries: list[tuple[tuple[str, str], MessageSlot | FieldControl]] = [*self.slots.items(), *self.controls.items()]
+        registry = {key: item for (t, key), item in entries if t == target}
         placed: dict[str, list[str]] = defaultdict(list)
         concerned = []
         for line in lines:
@@ -459,11 +460,17 @@ class Explorer:
             self._show_status()
 
     # -- runs ------------------------------------------------------------------------------------
+    def _valid(self, label: str) -> Scenario:
+        scenario = self.valid[label]
+        if scenario is None:  # the callers run only the tabs whose scenario validated
+            raise RuntimeError(f"run {label} has no valid scenario")
+        return scenario
+
     def _start(self, labels: list[str]) -> None:
         self._generation += 1
         generation = self._generation
         self.cancel_runs()
-        if max(self.valid[label].sim.steps for label in labels) <= INLINE_STEPS:
+        if max(self._valid(label).sim.steps for label in labels) <= INLINE_STEPS:
             self._complete(generation, self._run_now(labels))
             return
         controls = {label: RunControl() for label in labels}
@@ -488,19 +495,18 @@ class Explorer:
                     pass
 
         for label in labels:
-            scenario = self.valid[label]
-            future = _workers().submit(run_scenario, scenario, controls[label])
+            future = _workers().submit(run_scenario, self._valid(label), controls[label])
             future.add_done_callback(partial(finished, label))
         if not self._poll.running:
             self._poll.start()
 
     def _run_now(self, labels: list[str]) -> dict[str, Any]:
         """Short runs, while the edit's callback waits: one on a worker thread, the last one here."""
-        futures = {label: _workers().submit(run_scenario, self.valid[label]) for label in labels[:-1]}
+        futures = {label: _workers().submit(run_scenario, self._valid(label)) for label in labels[:-1]}
         results: dict[str, Any] = {}
         for label in labels[-1:]:
             try:
-                results[label] = run_scenario(self.valid[label])
+                results[label] = run_scenario(self._valid(label))
             except Exception as exc:  # a run that failed is reported, and the tab goes on
                 results[label] = exc
         for label, future in futures.items():

@@ -158,15 +158,20 @@ class MessageSlot:
     holder: Any
 
     def set_message(self, text: str) -> None:
-        text = html.escape(text, quote=False)  # an expression may hold < or &
-        if text == self.message.object:
-            return
-        self.message.object = text
-        shown = any(item is self.message for item in self.holder.objects)
-        if text and not shown:
-            self.holder.append(self.message)
-        elif not text and shown:
-            self.holder.remove(self.message)
+        show_message(self.message, self.holder, text)
+
+
+def show_message(message: Any, holder: Any, text: str) -> None:
+    """Put ``text`` in the ``message`` pane, which joins ``holder`` only while it is not empty."""
+    text = html.escape(text, quote=False)  # an expression may hold < or &
+    if text == message.object:
+        return
+    message.object = text
+    shown = any(item is message for item in holder.objects)
+    if text and not shown:
+        holder.append(message)
+    elif not text and shown:
+        holder.remove(message)
 
 
 @dataclass(eq=False)
@@ -198,7 +203,8 @@ class FieldControl:
     def layout(self):
         return self.holder
 
-    set_message = MessageSlot.set_message
+    def set_message(self, text: str) -> None:
+        show_message(self.message, self.holder, text)
 
     def show(self, value: Any) -> None:
         """Display ``value`` without reporting it as an edit."""
@@ -243,14 +249,14 @@ def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
     common = {"label": name, "description": description, "css_classes": css, "sizing_mode": "stretch_width",
               "margin": (4, 10, 0, 10)}
     if kind == "choice":
-        options = list(choices if choices is not None else choices_of(annotation))
+        options = list(choices if choices is not None else choices_of(annotation) or ())
         widget = pn.widgets.Select(options=options, value=value, **common)
     elif kind == "number":
         start, end, step = slider_bounds(float(value), metadata)
         del common["description"]  # sliders have no tooltip of their own: a tooltip icon beside them
         widget = NumberSlider(start=start, end=end, step=step, value=float(value), **common)
     elif kind == "integer":
-        bounds = {}
+        bounds: dict[str, Any] = {}
         for constraint in metadata:
             if isinstance(constraint, Ge):
                 bounds["start"] = constraint.ge

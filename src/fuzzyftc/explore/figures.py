@@ -111,12 +111,12 @@ class EightPanels:
                                           name="trace-reference")
         self.fault_spans: list[Span] = []
         self.bands: list[BoxAnnotation] = []
-        self.renderers = {label: [] for label in RUN_STYLE}
+        self.renderers: dict[str, list] = {label: [] for label in RUN_STYLE}
         letters = iter(string.ascii_uppercase)
         rows = []
         x_range = None
         for row in ("y", "v", "e", "u"):
-            panels = []
+            panels: list = []
             for i in range(q):
                 n = i + 1
                 off = plant.offsets[i]
@@ -124,7 +124,7 @@ class EightPanels:
                 if row == "v" and plant.orders[i] < 2:
                     panels.append(None)
                     continue
-                shared = {"x_range": x_range} if x_range is not None else {}
+                shared: dict = {"x_range": x_range} if x_range is not None else {}
                 fig = figure(width=width, height=height, tools="pan,box_zoom,wheel_zoom,reset,save", **shared)
                 x_range = fig.x_range
                 name = {"y": plant.state_names[off], "v": plant.state_names[off + 1] if plant.orders[i] > 1 else "",

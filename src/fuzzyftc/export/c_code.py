@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..controllers.base import Controller
+from ..scenarios.model import Scenario
 from ..simulation.engine import compile_scenario
 from .step import SampledStep, pack_step, sampled_step
 from .translate import (C_SCALAR, COUNTED, FLOAT, INT, RESERVED, ArrayType, Program, StructRef, TranslationError,
@@ -61,7 +62,7 @@ class CController:
     """The generated C of one scenario's controller."""
 
     prefix: str
-    scenario: object
+    scenario: Scenario
     kind: str
     header: str
     source: str
@@ -175,11 +176,15 @@ def generate(scenario, prefix: str = "fz", count: bool = False) -> CController:
 
 
 def _members(program: Program) -> tuple[list, list]:
-    params, state = [], []
+    params: list[Member] = []
+    state: list[Member] = []
     for path in sorted(program.accessed, key=lambda p: _field_order(program, p)):
         value = program.values[path]
         if isinstance(value, np.ndarray):
-            member = Member(path, value, array_dtype(value))
+            dtype = array_dtype(value)
+            if dtype is None:
+                raise TranslationError(f"{'.'.join(path)}: arrays of {value.dtype} have no C type here")
+            member = Member(path, value, dtype)
             (state if ("field",) + path in program.written else params).append(member)
         else:
             params.append(Member(path, float(value), FLOAT))
@@ -214,7 +219,7 @@ def _comment(root, path: tuple) -> str:
     node = root
     for name in path[:-1]:
         node = getattr(node, name)
-    return _field_comments(type(node)).get(path[-1], "")
+    return _field_comments(type(node)).get(path[-1], "")  # type: ignore[arg-type]  # a class is hashable
 
 
 def _with_shape(shape: tuple, note: str) -> str:

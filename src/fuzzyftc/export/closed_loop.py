@@ -153,6 +153,8 @@ def load_step(library: Path, prefix: str) -> tuple[CompiledStepData, ctypes.CDLL
     state = np.zeros(size(), dtype=np.uint8)
     init(state.ctypes.data)
     address = ctypes.cast(getattr(lib, f"{prefix}_step"), ctypes.c_void_p).value
+    if address is None:
+        raise ExportError(f"{library}: {prefix}_step is not in the library")
     data = CompiledStepData(step=FunctionPointer(address), state=state,
                             params=np.array([params()], dtype=np.uintp))
     return data, lib

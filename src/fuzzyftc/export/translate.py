@@ -41,7 +41,7 @@ import textwrap
 import types as pytypes
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn, cast
 
 import numpy as np
 
@@ -145,9 +145,9 @@ def literal(value) -> Val:
         v = int(value)
         return Val(str(v), INT, PRIMARY if v >= 0 else UNARY, const=v, nonneg=v >= 0)
     if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return Val(float_literal(v), FLOAT, UNARY if (v < 0 or (v == 0 and math.copysign(1, v) < 0)) else PRIMARY,
-                   const=v)
+        x = float(value)
+        return Val(float_literal(x), FLOAT, UNARY if (x < 0 or (x == 0 and math.copysign(1, x) < 0)) else PRIMARY,
+                   const=x)
     raise TypeError(value)
 
 
@@ -359,7 +359,7 @@ class Program:
         self.names: set = set()
         self.helpers: set = set()
         self.tables: dict = {}  # cname -> (ctype, values)
-        self.root_value = None  # the named tuple at path () (for the order of the structs' members)
+        self.root_value: Any = None  # the named tuple at path () (for the order of the structs' members)
 
     def function_name(self, label: str) -> str:
         base = f"{self.prefix}_{label}"
@@ -434,9 +434,9 @@ def function_source(function) -> tuple[ast.FunctionDef, str, int]:
     node = tree.body[0]
     if not isinstance(node, ast.FunctionDef):
         raise TranslationError(f"{function.__qualname__}: not a plain function")
-    path = Path(path).resolve()
+    file = Path(path).resolve()
     # fuzzyftc's own files as fuzzyftc/..., anyone else's by their name
-    short = path.relative_to(PACKAGE.parent).as_posix() if path.is_relative_to(PACKAGE) else path.name
+    short = file.relative_to(PACKAGE.parent).as_posix() if file.is_relative_to(PACKAGE) else file.name
     return node, short, function.__code__.co_firstlineno
 
 
@@ -457,7 +457,7 @@ class FunctionTranslator:
         line = self.first_line + (node.lineno - 1 if node is not None and hasattr(node, "lineno") else 0)
         return f"{self.function.__qualname__} ({self.file}:{line})"
 
-    def fail(self, node, what: str):
+    def fail(self, node, what: str) -> NoReturn:
         raise TranslationError(f"{self.where(node)}: {what}")
 
     # -- driver --------------------------------------------------------------------------------
@@ -599,7 +599,7 @@ class FunctionTranslator:
 
     # -- statements ------------------------------------------------------------------------------
     def block(self, stmts) -> list:
-        out = []
+        out: list = []
         for stmt in stmts:
             if terminates(out):
                 break  # unreachable after a return
@@ -657,13 +657,14 @@ class FunctionTranslator:
         self.fail(node, f"the statement {type(node).__name__} cannot be translated")
 
     def assign(self, node: ast.Assign) -> list:
-        out = []
+        out: list = []
         if len(node.targets) > 1:  # a = b = value: value once, then copies
-            first = node.targets[0]
-            if not all(isinstance(t, ast.Name) for t in node.targets):
+            targets = [t for t in node.targets if isinstance(t, ast.Name)]
+            if len(targets) != len(node.targets):
                 self.fail(node, "chained assignment to anything but names")
+            first = targets[0]
             out += self.assign_name(first.id, self.expr(node.value), node)
-            for t in node.targets[1:]:
+            for t in targets[1:]:
                 out += self.assign_name(t.id, self.load_name(first.id, node), node)
             return out
         target = node.targets[0]
@@ -676,8 +677,8 @@ class FunctionTranslator:
             for value in node.value.elts:
                 if any(isinstance(n, ast.Name) and n.id in names for n in ast.walk(value)):
                     self.fail(node, "tuple assignment whose right side reads its own targets")
-            for t, value in zip(target.elts, node.value.elts):
-                out += self.assign_name(t.id, self.expr(value), node)
+            for element, value in zip(target.elts, node.value.elts):
+                out += self.assign_name(cast(ast.Name, element).id, self.expr(value), node)
             return out
         if isinstance(target, ast.Name):
             return self.assign_name(target.id, self.expr(node.value), node)
@@ -805,7 +806,7 @@ class FunctionTranslator:
                 step = bounds[2].const
         if start.is_const and stop.is_const and len(range(start.const, stop.const, step)) == 0:
             return []
-        out = []
+        out: list = []
         assigned = {n.id for sub in node.body for n in ast.walk(sub)
                     if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
         mutable_reads = {c_name(a) for a in assigned} | {"S"} | {c for c, t, _ in self.spec.params
@@ -1110,7 +1111,7 @@ class FunctionTranslator:
 
     def boolop(self, node: ast.BoolOp, test) -> Val:
         is_and = isinstance(node.op, ast.And)
-        kept = []
+        kept: list = []
         for operand in node.values:
             v = self.test(operand) if test else self.expr(operand)
             if not test and v.type != BOOL:
@@ -1446,7 +1447,7 @@ def _walk(stmts):
 
 def statement_names(stmts) -> set:
     """Every C identifier read anywhere in ``stmts``."""
-    out = set()
+    out: set = set()
     for s in _walk(stmts):
         if isinstance(s, SetLocal):
             out |= s.value.names

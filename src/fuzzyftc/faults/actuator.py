@@ -26,14 +26,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 
 from .expressions import Program, ProgramTable
 
-KINDS = ("generic", "bias", "lock_in_place", "drift", "loss_of_accuracy", "loss_of_effectiveness", "total_loss",
-         "stuck")
+Kind = Literal["generic", "bias", "lock_in_place", "drift", "loss_of_accuracy", "loss_of_effectiveness", "total_loss",
+               "stuck"]
+KINDS = get_args(Kind)
 ALL_TARGETS = -1
 
 

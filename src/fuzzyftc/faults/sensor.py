@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 
-KINDS = ("bias", "drift", "gain", "noise", "stuck")
+Kind = Literal["bias", "drift", "gain", "noise", "stuck"]
+KINDS = get_args(Kind)
 BIAS, DRIFT, GAIN, NOISE, STUCK = range(5)
 
 

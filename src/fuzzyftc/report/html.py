@@ -65,7 +65,7 @@ def _claims_table(claims) -> str:
 
 
 def _metrics_table(cases) -> str:
-    rows = []
+    rows: list[tuple] = []
     for name, m in cases.items():
         for out, v in m["outputs"].items():
             rows.append((name, out, v["rmse"], v.get("rmse_before_fault"), v.get("rmse_after_fault"),

@@ -201,7 +201,7 @@ def _section_model(model: type[BaseModel], part, raw) -> type[BaseModel] | None:
 
 def _allowed_keys(loc: tuple, raw) -> tuple[list[str], str]:
     """Field names of the section at ``loc`` and what names it (for 'unknown key' messages)."""
-    model: type[BaseModel] | None = Scenario
+    model: type[BaseModel] = Scenario
     node = raw
     what = ""
     for part in loc[:-1]:
@@ -211,9 +211,10 @@ def _allowed_keys(loc: tuple, raw) -> tuple[list[str], str]:
         if model is Scenario and part == "controller":
             kind = node.get("kind", DEFAULT_KIND) if isinstance(node, Mapping) else DEFAULT_KIND
             what = f" of controller kind {kind!r}"
-        model = _section_model(model, part, node)
-        if model is None:
+        section = _section_model(model, part, node)
+        if section is None:
             return [], ""
+        model = section
     return list(model.model_fields), what
 
 
@@ -303,7 +304,7 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any], label: str = "scena
     for key, value in items:
         if key in fresh:
             section, field, default = fresh[key]
-            current = raw.get(section) if isinstance(raw.get(section), dict) else {}
+            current = raw[section] if isinstance(raw.get(section), dict) else {}
             if current.get(field, default) != value:
                 raw[section] = {}
         _apply_override(raw, key, value, label)

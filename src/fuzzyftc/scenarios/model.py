@@ -24,8 +24,8 @@ from ..faults import sensor as sensor_faults
 from ..faults.expressions import ExpressionError, compile_expression
 from ..filters.butterworth import ORDERS
 from ..plants import get_plant, plant_names
-from ..references import KINDS as REFERENCE_KINDS
-from ..simulation.structures import MODES
+from ..references import Kind as ReferenceKind
+from ..simulation.structures import Mode
 
 class PlantConfig(Section):
     """``[plant]``: which plant, its parameters and initial state."""
@@ -40,7 +40,7 @@ class PlantConfig(Section):
 class ReferenceConfig(Section):
     """``[reference]``: one signal per output; a number applies to every output (eq. 39)."""
 
-    kind: Literal[REFERENCE_KINDS] | list[Literal[REFERENCE_KINDS]] = Field(
+    kind: ReferenceKind | list[ReferenceKind] = Field(
         "sine", description="offset + amplitude sin(frequency t + phase), or a constant offset")
     amplitude: RealOrList = Field(1.0, description="amplitude (one, or one per output)")
     frequency: RealOrList = Field(1.0, description="angular frequency [rad/s]")
@@ -92,8 +92,8 @@ def controller_section(value) -> ControllerConfig:
     kind = value.get("kind", DEFAULT_KIND)
     if not isinstance(kind, str) or kind not in controller_kinds():
         # a pydantic error at controller.kind listing the kinds (a registry, so built here)
-        create_model("ControllerKind", __config__=ConfigDict(extra="ignore"),
-                     kind=(Literal[tuple(controller_kinds())], ...)).model_validate(value)
+        kinds: Any = Literal[tuple(controller_kinds())]  # built at run time: the registry can grow
+        create_model("ControllerKind", __config__=ConfigDict(extra="ignore"), kind=(kinds, ...)).model_validate(value)
     return get_controller(kind).Config.model_validate({**value, "kind": kind})
 
 
@@ -141,7 +141,7 @@ ACTUATOR_FAULT_FIELDS = {
 class ActuatorFaultConfig(Section):
     """One ``[[faults]]`` table: an actuator fault of Table 1 (see :mod:`fuzzyftc.faults.actuator`)."""
 
-    kind: Literal[actuator_faults.KINDS] = Field("generic", description="a named fault of Table 1, or generic "
+    kind: actuator_faults.Kind = Field("generic", description="a named fault of Table 1, or generic "
                                                                          "rho u + ubar")
     target: str = Field(description="the actuator (u1, ...) or all")
     start: NonNegative = Field(description="onset [s]: active from the first sample t_k >= start")
@@ -176,7 +176,7 @@ class ActuatorFaultConfig(Section):
 class SensorFaultConfig(Section):
     """One ``[[sensor_faults]]`` table (see :mod:`fuzzyftc.faults.sensor`; A10)."""
 
-    kind: Literal[sensor_faults.KINDS] = Field(description="bias, drift, gain, noise or stuck")
+    kind: sensor_faults.Kind = Field(description="bias, drift, gain, noise or stuck")
     target: str = Field(description="the state (x11, ...) or all")
     start: NonNegative = Field(description="onset [s]")
     end: Positive | None = Field(None, description="end [s]; none: permanent")
@@ -196,7 +196,7 @@ class SimConfig(Section):
 
     T: Positive = Field(20.0, description="horizon [s] (A11)")
     dt: Positive = Field(0.01, description="step and sample period [s]")
-    mode: Literal[MODES] = Field("continuous", description="continuous: RK4 with the law at every stage; sampled: "
+    mode: Mode = Field("continuous", description="continuous: RK4 with the law at every stage; sampled: "
                                                            "the law once per dt, held (A12)")
     substeps: Count = Field(1, description=f"RK4 substeps of the plant per dt in sampled mode, 1 to {MAX_SUBSTEPS:,}")
     divergence_bound: Positive = Field(1e3, description="a state beyond this ends the run as diverged")
@@ -361,7 +361,8 @@ class Scenario(Section):
 
     def initial_state(self) -> np.ndarray:
         """``x(0)``, with expression entries (``"pi/6"``) evaluated."""
-        return np.array([float(v) if not isinstance(v, str) else _constant(v) for v in self.plant.x0])
+        x0 = self.plant.x0 or []  # resolved by validation: the plant's own x0 when not given
+        return np.array([float(v) if not isinstance(v, str) else _constant(v) for v in x0])
 
     def actuator_limits(self, q: int) -> np.ndarray:
         """``(q,)`` actuator limits, ``inf`` where there is none."""

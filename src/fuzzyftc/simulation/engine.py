@@ -119,7 +119,7 @@ def _actuator_faults(scenario: "Scenario", plant: Plant) -> list[ActuatorFault]:
 
 
 def _sensor_faults(scenario: "Scenario", plant: Plant) -> list[SensorFault]:
-    faults = []
+    faults: list[SensorFault] = []
     for cfg in scenario.sensor_faults:
         targets = range(plant.n_states) if cfg.target == "all" else [plant.state_names.index(cfg.target)]
         end = np.inf if cfg.end is None else cfg.end
@@ -246,7 +246,7 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
     control = control or RunControl()
     control.steps = compiled.steps
     status = control.status
-    kernel = kernel_for(type(controller), is_builtin(controller))
+    kernel = kernel_for(type(controller), is_builtin(controller))  # type: ignore[arg-type]  # a class is hashable
     # the controller's data holds its states: a rerun of the same compiled scenario packs it afresh
     if compiled.runs:
         compiled.controller_data = controller.pack(scenario.controller, scenario, plant)

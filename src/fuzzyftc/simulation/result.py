@@ -69,7 +69,7 @@ class SimulationResult:
     diverged_at: float | None = None
     log_every: int = 1
     samples: int = 0
-    accumulators: tuple = field(default=(), repr=False)
+    accumulators: tuple[np.ndarray, np.ndarray] = field(default=(np.empty(0), np.empty(0)), repr=False)
     final_states: dict = field(default_factory=dict, repr=False)
     outcome: str = "completed"
     failure: str | None = None
@@ -165,7 +165,7 @@ class RunSummary:
     plant: "Plant"
     diverged_at: float | None
     samples: int
-    accumulators: tuple = field(repr=False, default=())
+    accumulators: tuple[np.ndarray, np.ndarray] = field(repr=False, default=(np.empty(0), np.empty(0)))
     final_states: dict = field(repr=False, default_factory=dict)
     outcome: str = "completed"
     failure: str | None = None

@@ -8,7 +8,7 @@ the controller's own structures live beside their code (:class:`fuzzyftc.plants.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 
@@ -17,7 +17,8 @@ from ..faults.expressions import Programs
 from ..faults.sensor import SensorFaults
 
 #: discretisations of the loop (ambiguity A12)
-MODES = ("continuous", "sampled")
+Mode = Literal["continuous", "sampled"]
+MODES = get_args(Mode)
 CONTINUOUS, SAMPLED = range(2)
 
 #: entries of the status array shared with the caller while the loop runs; the ERROR_ entries
