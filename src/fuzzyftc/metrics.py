@@ -38,8 +38,22 @@ import numba
 import numpy as np
 
 # accumulator columns per output
-(SUM_E2, COUNT, SUM_E2_BEFORE, COUNT_BEFORE, SUM_E2_AFTER, COUNT_AFTER, SUM_E2_LAST, COUNT_LAST,
- PEAK_AFTER, LAST_OUTSIDE, SUM_ABS, FIRST_ABS, LAST_ABS, MAX_ABS) = range(14)
+(
+    SUM_E2,
+    COUNT,
+    SUM_E2_BEFORE,
+    COUNT_BEFORE,
+    SUM_E2_AFTER,
+    COUNT_AFTER,
+    SUM_E2_LAST,
+    COUNT_LAST,
+    PEAK_AFTER,
+    LAST_OUTSIDE,
+    SUM_ABS,
+    FIRST_ABS,
+    LAST_ABS,
+    MAX_ABS,
+) = range(14)
 OUTPUT_FIELDS = 14
 # accumulator columns per input
 (PEAK_U, SUM_U2, PEAK_UA, VARIATION, PREVIOUS_U, PEAK_U_AFTER, SATURATED, SUM_US2, FIRST_US2, LAST_US2) = range(10)
@@ -127,8 +141,18 @@ def _root_mean_or_none(total: float, count: float):
     return math.sqrt(total / count) if count else None
 
 
-def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float, fault_time: float | None,
-             complete: bool, output_names, input_names, final_states=None) -> tuple[dict, dict]:
+def finalize(
+    outputs: np.ndarray,
+    inputs: np.ndarray,
+    *,
+    samples: int,
+    dt: float,
+    fault_time: float | None,
+    complete: bool,
+    output_names,
+    input_names,
+    final_states=None,
+) -> tuple[dict, dict]:
     """``(per-output, per-input)`` metric dictionaries from the accumulators.
 
     A metric that is undefined for this run is ``None``: a window without samples (no sample
@@ -154,13 +178,15 @@ def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float
                 recovery = 0.0
             else:
                 recovery = (last_outside + 1) * dt - fault_time
-            entry.update({
-                "rmse_before_fault": _root_mean_or_none(row[SUM_E2_BEFORE], row[COUNT_BEFORE]),
-                "rmse_after_fault": _root_mean_or_none(row[SUM_E2_AFTER], row[COUNT_AFTER]),
-                "peak_after_fault": float(row[PEAK_AFTER]) if after else None,
-                "recovery_time": recovery,
-                "recovered": None if recovery is None else math.isfinite(recovery),
-            })
+            entry.update(
+                {
+                    "rmse_before_fault": _root_mean_or_none(row[SUM_E2_BEFORE], row[COUNT_BEFORE]),
+                    "rmse_after_fault": _root_mean_or_none(row[SUM_E2_AFTER], row[COUNT_AFTER]),
+                    "peak_after_fault": float(row[PEAK_AFTER]) if after else None,
+                    "recovery_time": recovery,
+                    "recovered": None if recovery is None else math.isfinite(recovery),
+                }
+            )
         per_output[name] = entry
     per_input: dict[str, dict] = {}
     for name, row in zip(input_names, inputs):
@@ -180,8 +206,17 @@ def finalize(outputs: np.ndarray, inputs: np.ndarray, *, samples: int, dt: float
     return per_output, per_input
 
 
-def metrics_dict(scenario, plant, outputs, inputs, samples: int, diverged_at: float | None,
-                 final_states: dict | None = None, outcome: str = "completed", failure: str | None = None) -> dict:
+def metrics_dict(
+    scenario,
+    plant,
+    outputs,
+    inputs,
+    samples: int,
+    diverged_at: float | None,
+    final_states: dict | None = None,
+    outcome: str = "completed",
+    failure: str | None = None,
+) -> dict:
     """The JSON-ready metrics of one run (see the module docstring); ``final_states`` maps a
     controller state to its values (one per input) at the last sample.
 
@@ -190,10 +225,17 @@ def metrics_dict(scenario, plant, outputs, inputs, samples: int, diverged_at: fl
     plant's function failed: ``failure`` says where), so that its numbers are not read as a result.
     """
     fault_time = scenario.metrics.fault_time
-    per_output, per_input = finalize(outputs, inputs, samples=samples, dt=scenario.sim.dt,
-                                     fault_time=fault_time, complete=outcome == "completed",
-                                     output_names=plant.output_names, input_names=plant.input_names,
-                                     final_states=final_states)
+    per_output, per_input = finalize(
+        outputs,
+        inputs,
+        samples=samples,
+        dt=scenario.sim.dt,
+        fault_time=fault_time,
+        complete=outcome == "completed",
+        output_names=plant.output_names,
+        input_names=plant.input_names,
+        final_states=final_states,
+    )
     return {
         "scenario": scenario.name,
         "outcome": outcome,

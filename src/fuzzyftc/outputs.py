@@ -51,8 +51,10 @@ def check_output_folder(target: str | Path, option: str = "--out") -> Path:
         if not target.is_dir():
             raise ScenarioError(f"{option} {target}: exists and is not a folder")
         if not _replaceable(target):
-            raise ScenarioError(f"{option} {target}: exists and holds files fuzzyftc did not write; "
-                                "choose another folder or empty this one")
+            raise ScenarioError(
+                f"{option} {target}: exists and holds files fuzzyftc did not write; "
+                "choose another folder or empty this one"
+            )
     ancestor = target.absolute().parent
     while not ancestor.exists():
         ancestor = ancestor.parent
@@ -61,8 +63,9 @@ def check_output_folder(target: str | Path, option: str = "--out") -> Path:
     try:
         Path(tempfile.mkdtemp(prefix=".fuzzyftc-probe-", dir=ancestor)).rmdir()
     except OSError as exc:
-        raise ScenarioError(f"{option} {target}: cannot create a folder in {ancestor} "
-                            f"({exc.strerror or exc})") from None
+        raise ScenarioError(
+            f"{option} {target}: cannot create a folder in {ancestor} ({exc.strerror or exc})"
+        ) from None
     return target
 
 

@@ -13,8 +13,8 @@ import string
 import matplotlib
 
 matplotlib.use("Agg")  # figures are written to files; no display is needed
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def _unit(plant, name, fallback=""):
@@ -46,13 +46,20 @@ def plot_result(result, path=None, title=None, dpi=110):
     for i in range(q):
         off = plant.offsets[i]
         y_name = plant.state_names[off]
-        rows.append([
-            ("y", y_name, result.x[:, off], result.yd[:, i], f"$y_{{d{i + 1}}}$"),
-            ("v", plant.state_names[off + 1] if plant.orders[i] > 1 else None,
-             result.x[:, off + 1] if plant.orders[i] > 1 else None, yd_dot[:, i], f"$\\dot y_{{d{i + 1}}}$"),
-            ("e", f"e{i + 1}", result.error[:, i], None, None),
-            ("u", plant.input_names[i], result.u[:, i], result.ua[:, i], None),
-        ])
+        rows.append(
+            [
+                ("y", y_name, result.x[:, off], result.yd[:, i], f"$y_{{d{i + 1}}}$"),
+                (
+                    "v",
+                    plant.state_names[off + 1] if plant.orders[i] > 1 else None,
+                    result.x[:, off + 1] if plant.orders[i] > 1 else None,
+                    yd_dot[:, i],
+                    f"$\\dot y_{{d{i + 1}}}$",
+                ),
+                ("e", f"e{i + 1}", result.error[:, i], None, None),
+                ("u", plant.input_names[i], result.u[:, i], result.ua[:, i], None),
+            ]
+        )
     t_fault = result.scenario.metrics.fault_time
     if t_fault is not None and t_fault > result.scenario.sim.T:
         t_fault = None  # a fault after the horizon is not on the time axis
@@ -67,8 +74,13 @@ def plot_result(result, path=None, title=None, dpi=110):
                 ax.plot(t, desired, color="tab:orange", lw=0.8, alpha=0.8, label=f"$u^f_{i + 1}$ applied")
                 if np.isfinite(limits[i]):
                     for sign in (1, -1):
-                        ax.axhline(sign * limits[i], color="tab:red", ls="--", lw=0.7,
-                                   label="actuator limit" if sign > 0 else None)
+                        ax.axhline(
+                            sign * limits[i],
+                            color="tab:red",
+                            ls="--",
+                            lw=0.7,
+                            label="actuator limit" if sign > 0 else None,
+                        )
                 ax.set_ylabel(f"{name} [{_unit(plant, name, 'input')}]")
             elif kind == "e":
                 ax.plot(t, actual, color="tab:purple", lw=0.9)
@@ -97,8 +109,13 @@ def plot_result(result, path=None, title=None, dpi=110):
         for ax in axes.flat:
             ax.axvline(result.diverged_at, color="red", lw=1.2)
     sc = result.scenario
-    status = (f"  (DIVERGED at t = {result.diverged_at:g} s)" if result.diverged
-              else "  (CANCELLED)" if result.outcome == "cancelled" else "")
+    status = (
+        f"  (DIVERGED at t = {result.diverged_at:g} s)"
+        if result.diverged
+        else "  (CANCELLED)"
+        if result.outcome == "cancelled"
+        else ""
+    )
     fig.suptitle(title or f"{sc.name} [{sc.controller.kind}]: {sc.description}{status}", fontsize=10)
     # fixed margins: tight_layout would draw the whole figure once more just to measure it
     fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.06, hspace=0.32, wspace=0.22)
@@ -121,8 +138,15 @@ def plot_sensitivity(grid_rows, grid_cols, values, path, row_label, col_label, t
     for r in range(values.shape[0]):
         for c in range(values.shape[1]):
             v = values[r, c]
-            ax.text(c, r, fmt.format(v) if np.isfinite(v) else "diverged", ha="center", va="center",
-                    fontsize=7, color="white" if np.isfinite(v) else "red")
+            ax.text(
+                c,
+                r,
+                fmt.format(v) if np.isfinite(v) else "diverged",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if np.isfinite(v) else "red",
+            )
     fig.colorbar(image, ax=ax, label="log10 of the objective")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()

@@ -30,11 +30,15 @@ def pack_references(reference, q: int) -> np.ndarray:
     def per_output(value):
         return list(value) if isinstance(value, list) else [value] * q
 
-    return np.column_stack([
-        [KINDS.index(k) for k in per_output(reference.kind)],
-        per_output(reference.amplitude), per_output(reference.frequency),
-        per_output(reference.phase), per_output(reference.offset),
-    ]).astype(np.float64)
+    return np.column_stack(
+        [
+            [KINDS.index(k) for k in per_output(reference.kind)],
+            per_output(reference.amplitude),
+            per_output(reference.frequency),
+            per_output(reference.phase),
+            per_output(reference.offset),
+        ]
+    ).astype(np.float64)
 
 
 @numba.njit(cache=True, inline="always")

@@ -43,8 +43,9 @@ class ComputedTorqueConfig(ControllerConfig):
 
     kind: Literal["computed-torque"] = "computed-torque"
     K: list[Any] | None = Field(None, description="error dynamics [k_n, ..., k_1], Hurwitz; none: an n-fold pole at -2")
-    model_params: dict[str, Any] = Field(default_factory=dict, description="the nominal model's plant parameters "
-                                                                           "where they differ from the plant's")
+    model_params: dict[str, Any] = Field(
+        default_factory=dict, description="the nominal model's plant parameters where they differ from the plant's"
+    )
     iterations: int = Field(20, ge=1, le=1000, description="Newton iterations at most per inversion")
     tolerance: Positive = Field(1e-10, description="stop when |f_i - v_i| <= tolerance max(1, |v_i|)")
     step: Positive = Field(1e-6, description="relative finite-difference step of the slope df_i/du_i")
@@ -86,12 +87,15 @@ class ComputedTorque(Controller):
             K = resolve_gains(config.K, plant.orders)
         for key, value in config.model_params.items():
             if key not in plant.defaults:
-                raise ValueError(f"controller.model_params.{key}: unknown parameter of {plant.name}; "
-                                 f"allowed: {', '.join(plant.defaults)}")
+                raise ValueError(
+                    f"controller.model_params.{key}: unknown parameter of {plant.name}; "
+                    f"allowed: {', '.join(plant.defaults)}"
+                )
             if key in plant.choices and value not in plant.choices[key]:
                 raise ValueError(f"controller.model_params.{key} = {value!r}: allowed: {', '.join(plant.choices[key])}")
-            if key not in plant.choices and (isinstance(value, bool) or not isinstance(value, (int, float))
-                                             or not math.isfinite(value)):
+            if key not in plant.choices and (
+                isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+            ):
                 raise ValueError(f"controller.model_params.{key} = {value!r}: expected a finite number")
         try:
             plant.check_params(config.model_params)
@@ -103,11 +107,22 @@ class ComputedTorque(Controller):
         q = plant.q
         params = plant.pack_params({**scenario.plant.params, **config.model_params})
         return ComputedTorqueData(
-            orders=np.asarray(plant.orders, np.int64), offsets=np.asarray(plant.offsets, np.int64),
-            gains=padded_gains(config.K, plant.orders), model_params=params, iterations=int(config.iterations),
-            tolerance=float(config.tolerance), step=float(config.step), u_bound=float(config.u_bound),
-            error=np.zeros(max(plant.orders)), target=np.zeros(q), command=np.zeros(q), perturbed=np.zeros(q),
-            f0=np.zeros(q), f1=np.zeros(q), residual=np.zeros(q), logged=np.zeros((2, q)),
+            orders=np.asarray(plant.orders, np.int64),
+            offsets=np.asarray(plant.offsets, np.int64),
+            gains=padded_gains(config.K, plant.orders),
+            model_params=params,
+            iterations=int(config.iterations),
+            tolerance=float(config.tolerance),
+            step=float(config.step),
+            u_bound=float(config.u_bound),
+            error=np.zeros(max(plant.orders)),
+            target=np.zeros(q),
+            command=np.zeros(q),
+            perturbed=np.zeros(q),
+            f0=np.zeros(q),
+            f1=np.zeros(q),
+            residual=np.zeros(q),
+            logged=np.zeros((2, q)),
         )
 
     @staticmethod
@@ -126,7 +141,6 @@ class ComputedTorque(Controller):
             if stage == 0:
                 data.logged[0, i] = data.target[i]
                 data.logged[1, i] = data.residual[i]
-
 
     @staticmethod
     def log(data, states, out):

@@ -44,10 +44,12 @@ class PidConfig(ControllerConfig):
     ki: RealOrList = Field(50.0, description="integral gain, >= 0")
     kd: RealOrList = Field(20.0, description="derivative gain, >= 0")
     derivative_filter: Positive = Field(50.0, description="bandwidth N of the derivative's first-order filter [rad/s]")
-    anti_windup: AntiWindup = Field("back-calculation", description="what the integrator does while the "
-                                                                              "actuator limit saturates the command")
-    tracking_time: Positive | None = Field(None, description="back-calculation time constant T_t [s]; none: "
-                                                             "sqrt(kd/ki)")
+    anti_windup: AntiWindup = Field(
+        "back-calculation", description="what the integrator does while the actuator limit saturates the command"
+    )
+    tracking_time: Positive | None = Field(
+        None, description="back-calculation time constant T_t [s]; none: sqrt(kd/ki)"
+    )
 
     @model_validator(mode="after")
     def _non_negative_gains(self):
@@ -109,9 +111,17 @@ class Pid(Controller):
         q = plant.q
         kp, ki, kd = (per_subsystem(getattr(config, key), q) for key in ("kp", "ki", "kd"))
         rate = [1.0 / _tracking_time(p, i, d, config.tracking_time) for p, i, d in zip(kp, ki, kd)]
-        return PidData(offsets=np.asarray(plant.offsets, np.int64), kp=kp, ki=ki, kd=kd,
-                       bandwidth=float(config.derivative_filter), anti_windup=ANTI_WINDUP.index(config.anti_windup),
-                       tracking_rate=np.asarray(rate), limit=scenario.actuator_limits(q), derivative=np.zeros(q))
+        return PidData(
+            offsets=np.asarray(plant.offsets, np.int64),
+            kp=kp,
+            ki=ki,
+            kd=kd,
+            bandwidth=float(config.derivative_filter),
+            anti_windup=ANTI_WINDUP.index(config.anti_windup),
+            tracking_rate=np.asarray(rate),
+            limit=scenario.actuator_limits(q),
+            derivative=np.zeros(q),
+        )
 
     @staticmethod
     def output(data, stage, h, t, z, uf, yd, states, rates, u, plant):
@@ -133,7 +143,6 @@ class Pid(Controller):
             rates[q + i] = data.bandwidth * (e - filtered)
             if stage == 0:
                 data.derivative[i] = derivative
-
 
     @staticmethod
     def log(data, states, out):

@@ -62,10 +62,17 @@ class Smc(Controller):
         for i, n in enumerate(plant.orders):
             for j in range(n):
                 surface[i, j] = comb(n - 1, j) * config.pole ** (n - 1 - j)
-        return SmcData(orders=np.asarray(plant.orders, np.int64), offsets=np.asarray(plant.offsets, np.int64),
-                       surface=surface, gain=float(config.gain), boundary_width=float(config.boundary_width),
-                       proportional=float(config.proportional), switching=SWITCHING.index(config.switching),
-                       error=np.zeros(max(plant.orders)), sliding=np.zeros(plant.q))
+        return SmcData(
+            orders=np.asarray(plant.orders, np.int64),
+            offsets=np.asarray(plant.offsets, np.int64),
+            surface=surface,
+            gain=float(config.gain),
+            boundary_width=float(config.boundary_width),
+            proportional=float(config.proportional),
+            switching=SWITCHING.index(config.switching),
+            error=np.zeros(max(plant.orders)),
+            sliding=np.zeros(plant.q),
+        )
 
     @staticmethod
     def output(data, stage, h, t, z, uf, yd, states, rates, u, plant):
@@ -78,7 +85,6 @@ class Smc(Controller):
             u[i] = data.proportional * s + data.gain * switching_function(s, data.switching, data.boundary_width)
             if stage == 0:
                 data.sliding[i] = s
-
 
     @staticmethod
     def log(data, states, out):

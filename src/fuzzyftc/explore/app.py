@@ -45,8 +45,10 @@ RUNS = ("A", "B")
 #: Sections open when the page loads; the others are listed after them, closed, in schema order.
 OPEN_SECTIONS = ("faults", "controller", "sim")
 #: What "add" appends to a list section: an entry that changes nothing until edited.
-NEW_ITEMS = {"faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 0.0},
-             "sensor_faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 0.0}}
+NEW_ITEMS = {
+    "faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 0.0},
+    "sensor_faults": {"kind": "bias", "target": "all", "start": 0.0, "value": 0.0},
+}
 #: Kind-specific fields of list entries: only the fields of the entry's kind are shown.
 KIND_FIELDS: dict[type[BaseModel], dict[str, tuple[set[str], set[str]]]] = {ActuatorFaultConfig: ACTUATOR_FAULT_FIELDS}
 #: Steps a run may have here: the loop draws the disturbance of every step before it starts.
@@ -102,8 +104,14 @@ def _same_kinds(raw: Any, resolved: Any, key: str) -> bool:
     for depth in range(len(parts)):
         found_raw, a = lookup(raw, ".".join(parts[:depth])) if depth else (True, raw)
         found_resolved, b = lookup(resolved, ".".join(parts[:depth])) if depth else (True, resolved)
-        if (found_raw and found_resolved and isinstance(a, dict) and isinstance(b, dict) and "kind" in a
-                and a["kind"] != b.get("kind")):
+        if (
+            found_raw
+            and found_resolved
+            and isinstance(a, dict)
+            and isinstance(b, dict)
+            and "kind" in a
+            and a["kind"] != b.get("kind")
+        ):
             return False
     return True
 
@@ -126,12 +134,14 @@ def _format_metric(value: Any) -> str:
 
 def _guarded(method):
     """An edit's handler that reports what it raised instead of leaving the tab half updated."""
+
     @functools.wraps(method)
     def handler(self, *args, **kwargs):
         try:
             return method(self, *args, **kwargs)
         except Exception as exc:  # nothing an edit does may take the tab down
             self.general.set_message(f"internal error while applying the edit: {type(exc).__name__}: {exc}")
+
     return handler
 
 
@@ -164,32 +174,52 @@ class Explorer:
         self._generation = 0
         self._doc = pn.state.curdoc
 
-        self.compare = pn.widgets.Checkbox(label="compare with a second controller (B)", value=compare is not None,
-                                           css_classes=["explore-compare"])
+        self.compare = pn.widgets.Checkbox(
+            label="compare with a second controller (B)", value=compare is not None, css_classes=["explore-compare"]
+        )
         self.compare.param.watch(lambda event: self._refresh(), "value")
         # the status and the metrics change at every run: Bokeh Divs, whose text changes cost the
         # server nothing (a Panel pane's update walks the whole document's models, ~0.1 s here)
-        self.status = Div(text="", css_classes=["explore-status"], sizing_mode="stretch_width",
-                          styles={"font-size": "13px"})
+        self.status = Div(
+            text="", css_classes=["explore-status"], sizing_mode="stretch_width", styles={"font-size": "13px"}
+        )
         self.general = MessageSlot("A", "general", message_pane("general"), pn.Column(sizing_mode="stretch_width"))
-        self.progress = pn.indicators.Progress(value=0, max=1000, width=220, visible=False,
-                                               css_classes=["explore-progress"])
-        self.cancel = pn.widgets.Button(label="cancel the run", color="warning", disabled=True, width=140,
-                                        css_classes=["explore-cancel"])
+        self.progress = pn.indicators.Progress(
+            value=0, max=1000, width=220, visible=False, css_classes=["explore-progress"]
+        )
+        self.cancel = pn.widgets.Button(
+            label="cancel the run", color="warning", disabled=True, width=140, css_classes=["explore-cancel"]
+        )
         self.cancel.on_click(lambda event: self.cancel_runs())
         self._poll = pn.state.add_periodic_callback(self._show_progress, period=200, start=False)
-        self.metrics = Div(text="", css_classes=["explore-metrics"], sizing_mode="stretch_width",
-                           styles={"font-size": "12px", "overflow-y": "auto", "max-height": "420px"},
-                           stylesheets=[METRICS_CSS])
-        self.export_run = pn.widgets.RadioButtonGroup(label="export run", options=list(RUNS), value="A",
-                                                      css_classes=["explore-export-run"])
+        self.metrics = Div(
+            text="",
+            css_classes=["explore-metrics"],
+            sizing_mode="stretch_width",
+            styles={"font-size": "12px", "overflow-y": "auto", "max-height": "420px"},
+            stylesheets=[METRICS_CSS],
+        )
+        self.export_run = pn.widgets.RadioButtonGroup(
+            label="export run", options=list(RUNS), value="A", css_classes=["explore-export-run"]
+        )
         self.export_run.param.watch(self._name_exports, "value")
         self.downloads = {
-            what: pn.widgets.FileDownload(callback=partial(self._export, what), filename=f"scenario.{what}",
-                                          label=label, embed=False, css_classes=[f"explore-export-{what}"],
-                                          color="light", width=170)
-            for what, label in (("toml", "scenario (TOML)"), ("csv", "trajectory (CSV)"),
-                                ("parquet", "trajectory (Parquet)"), ("png", "figure (PNG)"))}
+            what: pn.widgets.FileDownload(
+                callback=partial(self._export, what),
+                filename=f"scenario.{what}",
+                label=label,
+                embed=False,
+                css_classes=[f"explore-export-{what}"],
+                color="light",
+                width=170,
+            )
+            for what, label in (
+                ("toml", "scenario (TOML)"),
+                ("csv", "trajectory (CSV)"),
+                ("parquet", "trajectory (Parquet)"),
+                ("png", "figure (PNG)"),
+            )
+        }
 
         self._validate()
         self.figure = EightPanels(get_plant(self.valid["A"].plant.name if self.valid["A"] else "two-pendulums"))
@@ -221,8 +251,9 @@ class Explorer:
                 continue
             key = f"{prefix}.{name}" if prefix else name
             choices = tuple(controller_kinds()) if key == "controller.kind" else None
-            control = make_control(target, key, name, info, self._display_value(target, key, info),
-                                   self._committed, self._typed, choices)
+            control = make_control(
+                target, key, name, info, self._display_value(target, key, info), self._committed, self._typed, choices
+            )
             self.controls[(target, key)] = control
             layouts.append(control.layout)
         return layouts
@@ -261,10 +292,17 @@ class Explorer:
         self._sections[(target, key)] = body
         self._fill_section(target, key)
         about = _about(key)
-        items = [*header, pn.pane.Markdown(about, styles={"font-size": "12px", "color": "#555"}, margin=(0, 10))
-                 if about else None, body]
-        return title, pn.Column(*[item for item in items if item is not None], sizing_mode="stretch_width",
-                                css_classes=[f"explore-section-{target.lower()}-{key or 'scenario'}"], margin=0)
+        items = [
+            *header,
+            pn.pane.Markdown(about, styles={"font-size": "12px", "color": "#555"}, margin=(0, 10)) if about else None,
+            body,
+        ]
+        return title, pn.Column(
+            *[item for item in items if item is not None],
+            sizing_mode="stretch_width",
+            css_classes=[f"explore-section-{target.lower()}-{key or 'scenario'}"],
+            margin=0,
+        )
 
     def _fill_section(self, target: str, key: str) -> None:
         """(Re)build the controls of one section from the schema and the current values."""
@@ -293,17 +331,26 @@ class Explorer:
         for index, item in enumerate(items):
             kind = item.get("kind") if isinstance(item, dict) else None
             prefix = f"{key}.{index}"
-            remove = pn.widgets.Button(label="remove", color="light", width=80, margin=(2, 10),
-                                       css_classes=[f"explore-remove-{key}-{index}"])
+            remove = pn.widgets.Button(
+                label="remove", color="light", width=80, margin=(2, 10), css_classes=[f"explore-remove-{key}-{index}"]
+            )
             remove.on_click(partial(self._remove_item, key, index))
             title = pn.pane.HTML(f"<b>{key}[{index}]</b>" + (f": {kind}" if kind else ""), margin=(6, 10, 0, 10))
-            out.append(pn.Column(title, self._slot("A", prefix),
-                                 *self._controls_of("A", prefix, model, _item_fields(model, kind)), remove,
-                                 sizing_mode="stretch_width", margin=(4, 4),
-                                 styles={"border": "1px solid #ddd", "border-radius": "4px"},
-                                 css_classes=[f"explore-item-{key}-{index}"]))
-        add = pn.widgets.Button(label=f"add to {key}", color="light", margin=(4, 10),
-                                css_classes=[f"explore-add-{key}"])
+            out.append(
+                pn.Column(
+                    title,
+                    self._slot("A", prefix),
+                    *self._controls_of("A", prefix, model, _item_fields(model, kind)),
+                    remove,
+                    sizing_mode="stretch_width",
+                    margin=(4, 4),
+                    styles={"border": "1px solid #ddd", "border-radius": "4px"},
+                    css_classes=[f"explore-item-{key}-{index}"],
+                )
+            )
+        add = pn.widgets.Button(
+            label=f"add to {key}", color="light", margin=(4, 10), css_classes=[f"explore-add-{key}"]
+        )
         add.on_click(partial(self._add_item, key))
         out.append(add)
         return out
@@ -371,8 +418,10 @@ class Explorer:
         except Exception as exc:  # a validator that failed on an input it did not expect: still a message
             return None, [f"{LABEL}: {type(exc).__name__}: {exc}"]
         if scenario.sim.steps > MAX_STEPS:
-            return None, [f"{LABEL}: sim.T = {scenario.sim.T:g}: sim.T / sim.dt = {scenario.sim.steps:,} steps; "
-                          f"the explorer runs at most {MAX_STEPS:,}"]
+            return None, [
+                f"{LABEL}: sim.T = {scenario.sim.T:g}: sim.T / sim.dt = {scenario.sim.steps:,} steps; "
+                f"the explorer runs at most {MAX_STEPS:,}"
+            ]
         return scenario, []
 
     def _validate(self) -> None:
@@ -388,7 +437,10 @@ class Explorer:
     def _route_target(self, target: str, lines: list[str]) -> list[str]:
         """Put each message beside the control or section whose key it names; returns the
         messages that concern ``target`` (B's sections other than its controller are A's)."""
-        entries: list[tuple[tuple[str, str], MessageSlot | FieldControl]] = [*self.slots.items(), *self.controls.items()]
+        entries: list[tuple[tuple[str, str], MessageSlot | FieldControl]] = [
+            *self.slots.items(),
+            *self.controls.items(),
+        ]
         registry = {key: item for (t, key), item in entries if t == target}
         placed: dict[str, list[str]] = defaultdict(list)
         concerned = []
@@ -415,8 +467,9 @@ class Explorer:
                 lines = self._route_target(label, lines)
             else:
                 lines = [line.removeprefix(f"{LABEL}: ") for line in lines]
-            summary += [f"{label}: {line}" for line in lines
-                        if label == "A" or message_key(line).startswith("controller")]
+            summary += [
+                f"{label}: {line}" for line in lines if label == "A" or message_key(line).startswith("controller")
+            ]
         self.general.set_message("\n".join(summary))
 
     def _sync(self) -> None:
@@ -583,12 +636,17 @@ class Explorer:
             return
         records = metrics_frame(list(runs.values())).drop(columns="scenario").to_dict("records")
         head = "".join(f"<th>{html.escape(name)}</th>" for name in runs)
-        body = "".join(f"<tr><th>{html.escape(key)}</th>" + "".join(f"<td>{_format_metric(row[key])}</td>"
-                                                                     for row in records) + "</tr>"
-                       for key in records[0])
+        body = "".join(
+            f"<tr><th>{html.escape(key)}</th>"
+            + "".join(f"<td>{_format_metric(row[key])}</td>" for row in records)
+            + "</tr>"
+            for key in records[0]
+        )
         outcomes = "".join(f"<td>{r.outcome}</td>" for r in runs.values())
-        self.metrics.text = (f"<table><thead><tr><th></th>{head}</tr></thead>"
-                             f"<tbody>{body}<tr><th>outcome</th>{outcomes}</tr></tbody></table>")
+        self.metrics.text = (
+            f"<table><thead><tr><th></th>{head}</tr></thead>"
+            f"<tbody>{body}<tr><th>outcome</th>{outcomes}</tr></tbody></table>"
+        )
 
     def _show_status(self) -> None:
         parts = []
@@ -599,8 +657,10 @@ class Explorer:
             if label in self.failures:
                 parts.append(f"<b>{label}</b>: the run failed: {html.escape(self.failures[label])}")
             elif self.problems[label]:
-                parts.append(f"<b>{label}</b>: the scenario as edited is invalid ({len(self.problems[label])} "
-                             "problem(s), shown beside their keys); the plots show the last valid one")
+                parts.append(
+                    f"<b>{label}</b>: the scenario as edited is invalid ({len(self.problems[label])} "
+                    "problem(s), shown beside their keys); the plots show the last valid one"
+                )
             elif result is not None:
                 outcome = result.outcome
                 if outcome == "cancelled":
@@ -637,17 +697,40 @@ class Explorer:
     def view(self):
         """The tab's page: the sections on the left, status, plots, metrics and exports on the right."""
         # a tab per section, rendered when opened: the browser then lays out one section, not all
-        sidebar = pn.Tabs(*self.section_tabs, dynamic=True, tabs_location="left", width=500,
-                          styles={"overflow-y": "auto", "max-height": "calc(100vh - 16px)"},
-                          css_classes=["explore-sidebar"])
-        header = pn.Row(pn.pane.Markdown("### fuzzyftc explore", margin=(0, 10)), self.progress, self.cancel,
-                        sizing_mode="stretch_width")
-        exports = pn.Row(pn.pane.Markdown("export run", margin=(8, 6)), self.export_run, *self.downloads.values(),
-                         sizing_mode="stretch_width")
-        main = pn.Column(header, pn.pane.Bokeh(self.status, sizing_mode="stretch_width"), self.general.holder,
-                         self.plot, pn.Card(pn.pane.Bokeh(self.metrics, sizing_mode="stretch_width"), title="metrics (SPEC 4; see fuzzyftc.metrics)", sizing_mode="stretch_width",
-                                 css_classes=["explore-metrics-card"]),
-                         exports, sizing_mode="stretch_width")
+        sidebar = pn.Tabs(
+            *self.section_tabs,
+            dynamic=True,
+            tabs_location="left",
+            width=500,
+            styles={"overflow-y": "auto", "max-height": "calc(100vh - 16px)"},
+            css_classes=["explore-sidebar"],
+        )
+        header = pn.Row(
+            pn.pane.Markdown("### fuzzyftc explore", margin=(0, 10)),
+            self.progress,
+            self.cancel,
+            sizing_mode="stretch_width",
+        )
+        exports = pn.Row(
+            pn.pane.Markdown("export run", margin=(8, 6)),
+            self.export_run,
+            *self.downloads.values(),
+            sizing_mode="stretch_width",
+        )
+        main = pn.Column(
+            header,
+            pn.pane.Bokeh(self.status, sizing_mode="stretch_width"),
+            self.general.holder,
+            self.plot,
+            pn.Card(
+                pn.pane.Bokeh(self.metrics, sizing_mode="stretch_width"),
+                title="metrics (SPEC 4; see fuzzyftc.metrics)",
+                sizing_mode="stretch_width",
+                css_classes=["explore-metrics-card"],
+            ),
+            exports,
+            sizing_mode="stretch_width",
+        )
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
 
 

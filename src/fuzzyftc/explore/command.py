@@ -12,12 +12,14 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     def explore(
-        scenario: Annotated[str, typer.Argument(help="A preset name (see `fuzzyftc presets`) or a scenario TOML "
-                                                     "file")] = "paper-case3",
+        scenario: Annotated[
+            str, typer.Argument(help="A preset name (see `fuzzyftc presets`) or a scenario TOML file")
+        ] = "paper-case3",
         port: Annotated[int, typer.Option("--port", "-p", help="Port to serve on (0: a free one)")] = 5006,
         browser: Annotated[bool, typer.Option("--browser/--no-browser", help="Open the page in a browser")] = True,
-        compare: Annotated[str, typer.Option(help="Controller kind of the second run, B ('none': start without "
-                                                  "it)")] = "pid",
+        compare: Annotated[
+            str, typer.Option(help="Controller kind of the second run, B ('none': start without it)")
+        ] = "pid",
         set_: SetOption = None,
         module: ModuleOption = None,
     ):
@@ -41,9 +43,15 @@ def register(app: typer.Typer) -> None:
         with console.status("loading the compiled loops (the first run of a controller kind compiles it)"):
             warm_up(raw, compare_kind)
         try:
-            serve(raw, port=port, show=browser, compare=compare_kind,
-                  on_ready=lambda url: console.print(f"fuzzyftc explore: serving {url}  (Ctrl-C stops it)",
-                                                     highlight=False, soft_wrap=True))
+            serve(
+                raw,
+                port=port,
+                show=browser,
+                compare=compare_kind,
+                on_ready=lambda url: console.print(
+                    f"fuzzyftc explore: serving {url}  (Ctrl-C stops it)", highlight=False, soft_wrap=True
+                ),
+            )
         except OSError as exc:
             if exc.errno == errno.EADDRINUSE:
                 _fail(f"--port {port}: the port is in use; pass another, or --port 0 for a free one")

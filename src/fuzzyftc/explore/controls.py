@@ -29,8 +29,9 @@ import html
 import math
 import re
 import types
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Callable, ClassVar, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, ClassVar, Literal, Union, get_args, get_origin
 
 import panel as pn
 import tomli_w
@@ -109,8 +110,10 @@ def toml_text(value: Any) -> str:
     if value is None:
         return ""
     if isinstance(value, dict):
-        items = (f"{k if re.fullmatch(r'[A-Za-z0-9_-]+', k) else tomli_w.dumps({'k': k})[4:].strip()} = "
-                 f"{toml_text(v)}" for k, v in value.items())
+        items = (
+            f"{k if re.fullmatch(r'[A-Za-z0-9_-]+', k) else tomli_w.dumps({'k': k})[4:].strip()} = {toml_text(v)}"
+            for k, v in value.items()
+        )
         return "{" + ", ".join(items) + "}"
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_text(v) for v in value) + "]"
@@ -229,13 +232,25 @@ class FieldControl:
 def message_pane(key: str) -> Any:
     """The pane of the messages for ``key``."""
     css = "explore-message-" + key.replace(".", "-")
-    return pn.pane.HTML("", styles=MESSAGE_STYLE, css_classes=["explore-message", css], margin=(0, 10, 4, 10),
-                        sizing_mode="stretch_width")
+    return pn.pane.HTML(
+        "",
+        styles=MESSAGE_STYLE,
+        css_classes=["explore-message", css],
+        margin=(0, 10, 4, 10),
+        sizing_mode="stretch_width",
+    )
 
 
-def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
-                 on_commit: Callable[[FieldControl, Any], None], on_typing: Callable[[FieldControl, Any], None],
-                 choices: tuple | None = None) -> FieldControl:
+def make_control(
+    target: str,
+    key: str,
+    name: str,
+    info: FieldInfo,
+    value: Any,
+    on_commit: Callable[[FieldControl, Any], None],
+    on_typing: Callable[[FieldControl, Any], None],
+    choices: tuple | None = None,
+) -> FieldControl:
     """The control of field ``name`` (``info``) at dotted ``key``, showing ``value``.
 
     ``on_commit(control, value)`` is called with a committed value, ``on_typing(control, value)``
@@ -246,8 +261,13 @@ def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
     annotation, metadata, optional = _unwrap(info.annotation, info.metadata)
     description = info.description or None
     css = ["explore-control", f"explore-{target.lower()}-" + key.replace(".", "-")]
-    common = {"label": name, "description": description, "css_classes": css, "sizing_mode": "stretch_width",
-              "margin": (4, 10, 0, 10)}
+    common = {
+        "label": name,
+        "description": description,
+        "css_classes": css,
+        "sizing_mode": "stretch_width",
+        "margin": (4, 10, 0, 10),
+    }
     if kind == "choice":
         options = list(choices if choices is not None else choices_of(annotation) or ())
         widget = pn.widgets.Select(options=options, value=value, **common)
@@ -270,10 +290,13 @@ def make_control(target: str, key: str, name: str, info: FieldInfo, value: Any,
     message = message_pane(key)
     shown = widget
     if kind == "number" and description:
-        shown = pn.Row(widget, pn.widgets.TooltipIcon(value=description, margin=(20, 4, 0, 0)),
-                       sizing_mode="stretch_width", margin=0)
-    control = FieldControl(target, key, kind, widget, message, pn.Column(shown, sizing_mode="stretch_width",
-                                                                         margin=0))
+        shown = pn.Row(
+            widget,
+            pn.widgets.TooltipIcon(value=description, margin=(20, 4, 0, 0)),
+            sizing_mode="stretch_width",
+            margin=0,
+        )
+    control = FieldControl(target, key, kind, widget, message, pn.Column(shown, sizing_mode="stretch_width", margin=0))
 
     def committed(event):
         if control._quiet:

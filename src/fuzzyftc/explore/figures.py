@@ -102,13 +102,19 @@ class EightPanels:
 
         self.plant = plant
         q = plant.q
-        names = ["t"] + [f"{signal}{i + 1}" for i in range(q) for signal in ("y", "v", "e", "u", "ua")
-                         if signal != "v" or plant.orders[i] > 1]
-        self.sources = {label: ColumnDataSource({name: [] for name in names}, name=f"trace-{label}")
-                        for label in RUN_STYLE}
-        self.reference = ColumnDataSource({name: [] for name in ["t"] + [f"{signal}{i + 1}" for i in range(q)
-                                                                         for signal in ("yd", "ydd")]},
-                                          name="trace-reference")
+        names = ["t"] + [
+            f"{signal}{i + 1}"
+            for i in range(q)
+            for signal in ("y", "v", "e", "u", "ua")
+            if signal != "v" or plant.orders[i] > 1
+        ]
+        self.sources = {
+            label: ColumnDataSource({name: [] for name in names}, name=f"trace-{label}") for label in RUN_STYLE
+        }
+        self.reference = ColumnDataSource(
+            {name: [] for name in ["t"] + [f"{signal}{i + 1}" for i in range(q) for signal in ("yd", "ydd")]},
+            name="trace-reference",
+        )
         self.fault_spans: list[Span] = []
         self.bands: list[BoxAnnotation] = []
         self.renderers: dict[str, list] = {label: [] for label in RUN_STYLE}
@@ -127,17 +133,31 @@ class EightPanels:
                 shared: dict = {"x_range": x_range} if x_range is not None else {}
                 fig = figure(width=width, height=height, tools="pan,box_zoom,wheel_zoom,reset,save", **shared)
                 x_range = fig.x_range
-                name = {"y": plant.state_names[off], "v": plant.state_names[off + 1] if plant.orders[i] > 1 else "",
-                        "e": f"e{n}", "u": plant.input_names[i]}[row]
+                name = {
+                    "y": plant.state_names[off],
+                    "v": plant.state_names[off + 1] if plant.orders[i] > 1 else "",
+                    "e": f"e{n}",
+                    "u": plant.input_names[i],
+                }[row]
                 unit = plant.units.get(name) or (plant.units.get(plant.state_names[off], "") if row == "e" else "")
                 fig.yaxis.axis_label = f"{name} [{unit}]" if unit else name
                 fig.title.text = (f"({letter}) " if letter else "") + {
-                    "y": f"y{n} against y_d{n}", "v": f"{name} against y_d{n}'", "e": f"tracking error e{n}",
-                    "u": f"u{n} commanded and applied"}[row]
+                    "y": f"y{n} against y_d{n}",
+                    "v": f"{name} against y_d{n}'",
+                    "e": f"tracking error e{n}",
+                    "u": f"u{n} commanded and applied",
+                }[row]
                 if row in ("y", "v"):
                     reference = f"yd{n}" if row == "y" else f"ydd{n}"
-                    fig.line("t", reference, source=self.reference, color=REFERENCE_COLOR, line_dash="dashed",
-                             line_width=1.2, legend_label="desired")
+                    fig.line(
+                        "t",
+                        reference,
+                        source=self.reference,
+                        color=REFERENCE_COLOR,
+                        line_dash="dashed",
+                        line_width=1.2,
+                        legend_label="desired",
+                    )
                 if row == "e":
                     band = BoxAnnotation(bottom=-0.05, top=0.05, fill_color="#2ca02c", fill_alpha=0.12)
                     fig.add_layout(band)
@@ -146,14 +166,37 @@ class EightPanels:
                 for label, style in RUN_STYLE.items():
                     source = self.sources[label]
                     column = {"y": f"y{n}", "v": f"v{n}", "e": f"e{n}", "u": f"u{n}"}[row]
-                    drawn = [fig.line("t", column, source=source, color=style["color"], line_width=1.1,
-                                      legend_label=f"{label} commanded" if row == "u" else label)]
+                    drawn = [
+                        fig.line(
+                            "t",
+                            column,
+                            source=source,
+                            color=style["color"],
+                            line_width=1.1,
+                            legend_label=f"{label} commanded" if row == "u" else label,
+                        )
+                    ]
                     if row == "u":
-                        drawn.append(fig.line("t", f"ua{n}", source=source, color=style["applied"], line_width=1.0,
-                                              alpha=0.85, legend_label=f"{label} applied"))
+                        drawn.append(
+                            fig.line(
+                                "t",
+                                f"ua{n}",
+                                source=source,
+                                color=style["applied"],
+                                line_width=1.0,
+                                alpha=0.85,
+                                legend_label=f"{label} applied",
+                            )
+                        )
                     self.renderers[label].extend(drawn)
-                span = Span(location=0.0, dimension="height", line_color="#444444", line_dash="dotted",
-                            line_width=1.0, visible=False)
+                span = Span(
+                    location=0.0,
+                    dimension="height",
+                    line_color="#444444",
+                    line_dash="dotted",
+                    line_width=1.0,
+                    visible=False,
+                )
                 fig.add_layout(span)
                 self.fault_spans.append(span)
                 # one legend per row (drawing a legend is a good part of a panel's redraw)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from typing import Callable
+from collections.abc import Callable
 
 import panel as pn
 
@@ -21,8 +21,9 @@ def warm_up(raw: dict, compare: str | None) -> None:
         run_scenario(validate_scenario({**copy.deepcopy(raw), **short, "controller": {"kind": compare}}))
 
 
-def make_server(raw: dict, port: int = 5006, address: str = "localhost", show: bool = False,
-                compare: str | None = "pid"):
+def make_server(
+    raw: dict, port: int = 5006, address: str = "localhost", show: bool = False, compare: str | None = "pid"
+):
     """A Bokeh server (not yet started) whose every session is a fresh :class:`Explorer` of ``raw``.
 
     Parameters
@@ -38,15 +39,23 @@ def make_server(raw: dict, port: int = 5006, address: str = "localhost", show: b
     compare : str or None
         The controller kind of the second run, B (None: the comparison starts off).
     """
+
     def session():
         return Explorer(raw, compare=compare).view()
 
-    return pn.serve({"/": session}, port=port, address=address, show=show, start=False, title="fuzzyftc explore",
-                    verbose=False)
+    return pn.serve(
+        {"/": session}, port=port, address=address, show=show, start=False, title="fuzzyftc explore", verbose=False
+    )
 
 
-def serve(raw: dict, port: int = 5006, address: str = "localhost", show: bool = True,
-          compare: str | None = "pid", on_ready: Callable[[str], None] = print) -> None:
+def serve(
+    raw: dict,
+    port: int = 5006,
+    address: str = "localhost",
+    show: bool = True,
+    compare: str | None = "pid",
+    on_ready: Callable[[str], None] = print,
+) -> None:
     """Start the explorer's server, call ``on_ready(url)`` and serve until interrupted (call
     :func:`warm_up` first for a first page without a wait)."""
     server = make_server(raw, port, address, show, compare)

@@ -14,5 +14,12 @@ from .c_code import CController, ExportError, generate
 from .closed_loop import ClosedLoopCheck, closed_loop_check
 from .files import ExportedFiles, export_c
 
-__all__ = ["CController", "ClosedLoopCheck", "ExportError", "ExportedFiles", "closed_loop_check", "export_c",
-           "generate"]
+__all__ = [
+    "CController",
+    "ClosedLoopCheck",
+    "ExportError",
+    "ExportedFiles",
+    "closed_loop_check",
+    "export_c",
+    "generate",
+]

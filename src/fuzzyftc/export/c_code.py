@@ -27,8 +27,24 @@ from ..controllers.base import Controller
 from ..scenarios.model import Scenario
 from ..simulation.engine import compile_scenario
 from .step import SampledStep, pack_step, sampled_step
-from .translate import (C_SCALAR, COUNTED, FLOAT, INT, RESERVED, ArrayType, Program, StructRef, TranslationError,
-                        Val, array_dtype, emit_function, float_literal, helper_sources, literal, member_name)
+from .translate import (
+    C_SCALAR,
+    COUNTED,
+    FLOAT,
+    INT,
+    RESERVED,
+    ArrayType,
+    Program,
+    StructRef,
+    TranslationError,
+    Val,
+    array_dtype,
+    emit_function,
+    float_literal,
+    helper_sources,
+    literal,
+    member_name,
+)
 
 COMPILE_FLAGS = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
 
@@ -87,8 +103,10 @@ class CController:
     def ram(self, long_size: int = 8) -> dict:
         """Bytes of the state and parameter structs' members (``long_size`` 8 on LP64, 4 on a
         32-bit microcontroller; no padding is needed, every member being 4 or 8 bytes wide)."""
-        return {"state": sum(m.bytes(long_size) for m in self.state),
-                "params": sum(m.bytes(long_size) for m in self.params)}
+        return {
+            "state": sum(m.bytes(long_size) for m in self.state),
+            "params": sum(m.bytes(long_size) for m in self.params),
+        }
 
 
 def sampled_scenario(scenario):
@@ -104,8 +122,7 @@ def sampled_scenario(scenario):
 
 def check_prefix(prefix: str) -> str:
     if not (prefix.isidentifier() and prefix.isascii() and prefix not in RESERVED and not prefix.startswith("_")):
-        raise ExportError(f"--prefix {prefix!r}: must be a C identifier (letters, digits, underscores), "
-                          "not a keyword")
+        raise ExportError(f"--prefix {prefix!r}: must be a C identifier (letters, digits, underscores), not a keyword")
     return prefix
 
 
@@ -113,14 +130,20 @@ def translate_step(step: SampledStep, controller: Controller, prefix: str, count
     """Translate the step twice (the first pass finds the fields it writes) -> ``(program, entry)``."""
     overrides = {"controller_output": controller.output, "controller_advance": controller.advance}
     n, q = int(np.sum(step.plant.orders)), int(step.orders.shape[0])
-    args = [Val(type=StructRef((), step)), _array_argument(n), Val("t", FLOAT, names=frozenset({"t"})),
-            _array_argument(q)]
+    args = [
+        Val(type=StructRef((), step)),
+        _array_argument(n),
+        Val("t", FLOAT, names=frozenset({"t"})),
+        _array_argument(q),
+    ]
     mutable: set = set()
     for _ in range(3):
         program = Program(prefix, mutable, count=count, overrides=overrides)
         program.root_value = step
-        program.names |= {f"{prefix}_{name}" for name in ("step", "init", "params", "state", "default_params",
-                                                          "op_counts", "op_counts_t")}
+        program.names |= {
+            f"{prefix}_{name}"
+            for name in ("step", "init", "params", "state", "default_params", "op_counts", "op_counts_t")
+        }
         entry = program.specialize(sampled_step, "step", args, "the sampled step", entry_name=f"{prefix}_step")
         if program.written == mutable:
             return program, entry
@@ -157,8 +180,11 @@ def generate(scenario, prefix: str = "fz", count: bool = False) -> CController:
     step = pack_step(compiled)
     try:
         program, entry = translate_step(step, controller, prefix, count)
-        if not step.filtered and ("uf",) in program.accessed and not (
-                controller.uses_fuzzy and sampled.fuzzy.inputs == "state"):
+        if (
+            not step.filtered
+            and ("uf",) in program.accessed
+            and not (controller.uses_fuzzy and sampled.fuzzy.inputs == "state")
+        ):
             step = step._replace(filtered=True)  # the law reads u_f: integrate the filter in the step
             program, entry = translate_step(step, controller, prefix, count)
     except TranslationError as exc:
@@ -167,9 +193,20 @@ def generate(scenario, prefix: str = "fz", count: bool = False) -> CController:
     plant = compiled.plant
     header = _header(prefix, sampled, controller, plant, params, state, step, count)
     source = _source(prefix, sampled, program, entry, params, state, step, count)
-    return CController(prefix=prefix, scenario=sampled, kind=controller.kind, header=header, source=source,
-                       n_states=plant.n_states, n_inputs=plant.q, dt=step.dt, params=params, state=state,
-                       filtered=step.filtered, functions=len(program.reachable(entry)))
+    return CController(
+        prefix=prefix,
+        scenario=sampled,
+        kind=controller.kind,
+        header=header,
+        source=source,
+        n_states=plant.n_states,
+        n_inputs=plant.q,
+        dt=step.dt,
+        params=params,
+        state=state,
+        filtered=step.filtered,
+        functions=len(program.reachable(entry)),
+    )
 
 
 # -- layout -------------------------------------------------------------------------------------
@@ -201,7 +238,7 @@ def _field_order(program, path):
     return order
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _field_comments(named_tuple_type) -> dict:
     """``field -> comment`` from the ``name: type  # comment`` lines of a named tuple's source."""
     try:
@@ -249,8 +286,10 @@ def _struct_definitions(prefix: str, kind: str, members: list, root=None) -> tup
             else:
                 note = _comment(root, child.path) if root is not None else ""
                 if child.shape:
-                    lines.append(f"    {C_SCALAR[child.dtype]} {member_name(name)}[{child.count}];  "
-                                 f"/* {_with_shape(child.shape, note)} */")
+                    lines.append(
+                        f"    {C_SCALAR[child.dtype]} {member_name(name)}[{child.count}];  "
+                        f"/* {_with_shape(child.shape, note)} */"
+                    )
                 else:
                     comment = f"  /* {note} */" if note else ""
                     lines.append(f"    {C_SCALAR[child.dtype]} {member_name(name)};{comment}")
@@ -315,18 +354,27 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
     param_structs, _ = _struct_definitions(prefix, "params", params, step)
     state_structs, _ = _struct_definitions(prefix, "state", state, step)
     n, q = plant.n_states, plant.q
-    config = textwrap.fill(", ".join(_describe_configuration(scenario)), width=96,
-                           initial_indent=" * Configuration: ", subsequent_indent=" *   ")
-    filter_note = (f"\n *   4. the Butterworth filter u_f (Fig. 1, order {scenario.filter.order}, cutoff "
-                   f"{scenario.filter.cutoff:g} rad/s), which the law reads, fed sat(u_k) (actuator limit), by RK4\n"
-                   f" *      with {step.substeps} substep(s) of dt / {step.substeps}, as the simulation integrates it."
-                   if step.filtered else "")
+    config = textwrap.fill(
+        ", ".join(_describe_configuration(scenario)),
+        width=96,
+        initial_indent=" * Configuration: ",
+        subsequent_indent=" *   ",
+    )
+    filter_note = (
+        f"\n *   4. the Butterworth filter u_f (Fig. 1, order {scenario.filter.order}, cutoff "
+        f"{scenario.filter.cutoff:g} rad/s), which the law reads, fed sat(u_k) (actuator limit), by RK4\n"
+        f" *      with {step.substeps} substep(s) of dt / {step.substeps}, as the simulation integrates it."
+        if step.filtered
+        else ""
+    )
     counts = ""
     if count:
         fields = "".join(f"    unsigned long {name};\n" for name in COUNTED)
-        counts = (f"\n/* Operation counters of the instrumented build (fuzzyftc footprint). */\n"
-                  f"typedef struct {{\n{fields}}} {prefix}_op_counts_t;\n"
-                  f"extern {prefix}_op_counts_t {prefix}_op_counts;\n")
+        counts = (
+            f"\n/* Operation counters of the instrumented build (fuzzyftc footprint). */\n"
+            f"typedef struct {{\n{fields}}} {prefix}_op_counts_t;\n"
+            f"extern {prefix}_op_counts_t {prefix}_op_counts;\n"
+        )
     state_names = ", ".join(f"{b.name}[{b.size}]" for b in controller.states(scenario.controller, plant)) or "none"
     states, inputs = ", ".join(plant.state_names), ", ".join(plant.input_names)
     ram_state, ram_params = sum(m.bytes() for m in state), sum(m.bytes() for m in params)
@@ -394,9 +442,14 @@ def _source(prefix, scenario, program, entry, params, state, step, count) -> str
     P, S = f"{prefix}_params", f"{prefix}_state"
     _, ptree = _struct_definitions(prefix, "params", params)
     helpers = helper_sources(prefix)
-    parts = [f"/* {prefix}_controller.c: generated by fuzzyftc from scenario {scenario.name!r}; see "
-             f"{prefix}_controller.h. */",
-             "#include <math.h>", "", f'#include "{prefix}_controller.h"', ""]
+    parts = [
+        f"/* {prefix}_controller.c: generated by fuzzyftc from scenario {scenario.name!r}; see "
+        f"{prefix}_controller.h. */",
+        "#include <math.h>",
+        "",
+        f'#include "{prefix}_controller.h"',
+        "",
+    ]
     if count:
         parts += [f"{prefix}_op_counts_t {prefix}_op_counts;", ""]
     for name in sorted(program.helpers):
@@ -410,14 +463,17 @@ def _source(prefix, scenario, program, entry, params, state, step, count) -> str
     for m in state:
         access = "S->" + ".".join(member_name(p) for p in m.path)
         values = np.asarray(m.value).ravel()
-        if values.size and np.all(values == values[0]) and not (m.dtype == FLOAT and math.isnan(values[0])) \
-                and np.signbit(values).all() == np.signbit(values[0]):
+        if (
+            values.size
+            and np.all(values == values[0])
+            and not (m.dtype == FLOAT and math.isnan(values[0]))
+            and np.signbit(values).all() == np.signbit(values[0])
+        ):
             first = _values(Member(m.path, values[:1], m.dtype))[0]
             init_lines.append(f"    for (i = 0; i < {m.count}; ++i) {{\n        {access}[i] = {first};\n    }}")
         else:
             tname = f"{prefix}_initial_" + "_".join(m.path)
-            tables.append(f"static const {C_SCALAR[m.dtype]} {tname}[{m.count}] = {{\n"
-                          f"{_wrap(_values(m), '    ')}\n}};")
+            tables.append(f"static const {C_SCALAR[m.dtype]} {tname}[{m.count}] = {{\n{_wrap(_values(m), '    ')}\n}};")
             init_lines.append(f"    for (i = 0; i < {m.count}; ++i) {{\n        {access}[i] = {tname}[i];\n    }}")
     if tables:
         parts += tables + [""]

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numba
-import numba.experimental.function_type  # noqa: F401  (registers the typing of function pointers)
+import numba.experimental.function_type
 import numpy as np
 from numba import types
 
@@ -42,7 +42,7 @@ class CompilerError(ExportError):
 
 
 def find_compiler(compiler: str | None = None) -> str:
-    for name in ([compiler] if compiler else ["cc", "gcc", "clang"]):
+    for name in [compiler] if compiler else ["cc", "gcc", "clang"]:
         path = shutil.which(name)
         if path:
             return path
@@ -131,14 +131,15 @@ def build_library(generated: CController, folder: Path, compiler: str | None = N
     (folder / generated.header_name).write_text(generated.header)
     (folder / generated.source_name).write_text(generated.source)
     shim = folder / f"{p}_check_shim.c"
-    shim.write_text(f'#include "{generated.header_name}"\n'
-                    f"unsigned long {p}_check_state_size(void) {{ return sizeof({p}_state); }}\n"
-                    f"const void *{p}_check_params(void) {{ return &{p}_default_params; }}\n")
+    shim.write_text(
+        f'#include "{generated.header_name}"\n'
+        f"unsigned long {p}_check_state_size(void) {{ return sizeof({p}_state); }}\n"
+        f"const void *{p}_check_params(void) {{ return &{p}_default_params; }}\n"
+    )
     # named by its content: a process that loaded one library cannot load another from the same path
     digest = hashlib.sha256((generated.header + generated.source).encode()).hexdigest()[:12]
     library = folder / f"lib{p}_controller_{digest}.so"
-    return compile_c([folder / generated.source_name, shim], library, ["-std=c99", "-O2", "-shared", "-fPIC"],
-                     compiler)
+    return compile_c([folder / generated.source_name, shim], library, ["-std=c99", "-O2", "-shared", "-fPIC"], compiler)
 
 
 def load_step(library: Path, prefix: str) -> tuple[CompiledStepData, ctypes.CDLL]:
@@ -155,8 +156,7 @@ def load_step(library: Path, prefix: str) -> tuple[CompiledStepData, ctypes.CDLL
     address = ctypes.cast(getattr(lib, f"{prefix}_step"), ctypes.c_void_p).value
     if address is None:
         raise ExportError(f"{library}: {prefix}_step is not in the library")
-    data = CompiledStepData(step=FunctionPointer(address), state=state,
-                            params=np.array([params()], dtype=np.uintp))
+    data = CompiledStepData(step=FunctionPointer(address), state=state, params=np.array([params()], dtype=np.uintp))
     return data, lib
 
 
@@ -164,8 +164,14 @@ def run_with_c(compiled, data: CompiledStepData, log_every: int = 1):
     """Run the compiled scenario with the C step in place of its controller."""
     plant, nf = compiled.plant, compiled.loop.filter_den.size
     # runs=0: the C step's data is used as given (run_compiled repacks a controller's data on reruns)
-    with_c = dataclasses.replace(compiled, controller=CompiledStep(), controller_data=data,
-                                 Z0=compiled.Z0[: plant.n_states + plant.q * nf].copy(), state_blocks=(), runs=0)
+    with_c = dataclasses.replace(
+        compiled,
+        controller=CompiledStep(),
+        controller_data=data,
+        Z0=compiled.Z0[: plant.n_states + plant.q * nf].copy(),
+        state_blocks=(),
+        runs=0,
+    )
     return run_compiled(with_c, log_every)
 
 
@@ -207,14 +213,21 @@ def closed_loop_check(scenario, folder: Path, prefix: str = "fz", compiler: str 
     kernel = run_compiled(compiled, 1)
     with_c = run_with_c(compiled, data)
     if with_c.samples != kernel.samples:
-        raise ExportError(f"the C controller's run has {with_c.samples} samples, the kernel's {kernel.samples} "
-                          f"(outcomes: {with_c.outcome}, {kernel.outcome})")
+        raise ExportError(
+            f"the C controller's run has {with_c.samples} samples, the kernel's {kernel.samples} "
+            f"(outcomes: {with_c.outcome}, {kernel.outcome})"
+        )
 
     def largest(a, b):
         return float(np.max(np.abs(a - b))) if a.size else 0.0
 
-    return ClosedLoopCheck(scenario=generated.scenario.name, kind=generated.kind, samples=kernel.samples,
-                           max_state_difference=largest(with_c.x, kernel.x),
-                           max_command_difference=largest(with_c.u, kernel.u),
-                           max_applied_difference=largest(with_c.ua, kernel.ua), library=library,
-                           scenario_used=generated.scenario)
+    return ClosedLoopCheck(
+        scenario=generated.scenario.name,
+        kind=generated.kind,
+        samples=kernel.samples,
+        max_state_difference=largest(with_c.x, kernel.x),
+        max_command_difference=largest(with_c.u, kernel.u),
+        max_applied_difference=largest(with_c.ua, kernel.ua),
+        library=library,
+        scenario_used=generated.scenario,
+    )

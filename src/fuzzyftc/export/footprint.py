@@ -32,12 +32,30 @@ from .translate import COUNTED
 #: the basis from memory, one or two loads per multiply-add.
 CYCLE_MODELS = {
     "Cortex-M7, double-precision FPU (FPv5-D16), 216 MHz": {
-        "clock_hz": 216e6, "add": 2, "mul": 2, "div": 30, "compare": 2,
-        "exp": 120, "sqrt": 30, "tanh": 150, "sin": 120, "cos": 120, "other": 120,
+        "clock_hz": 216e6,
+        "add": 2,
+        "mul": 2,
+        "div": 30,
+        "compare": 2,
+        "exp": 120,
+        "sqrt": 30,
+        "tanh": 150,
+        "sin": 120,
+        "cos": 120,
+        "other": 120,
     },
     "Cortex-M4F, single-precision FPU (double in software), 168 MHz": {
-        "clock_hz": 168e6, "add": 60, "mul": 55, "div": 180, "compare": 30,
-        "exp": 2500, "sqrt": 600, "tanh": 3000, "sin": 2500, "cos": 2500, "other": 2500,
+        "clock_hz": 168e6,
+        "add": 60,
+        "mul": 55,
+        "div": 180,
+        "compare": 30,
+        "exp": 2500,
+        "sqrt": 600,
+        "tanh": 3000,
+        "sin": 2500,
+        "cos": 2500,
+        "other": 2500,
     },
 }
 
@@ -82,7 +100,9 @@ def _harness(prefix: str, count: bool) -> str:
     if count:
         report = "\n".join(
             f"        delta = {prefix}_op_counts.{n} - before[{k}]; totals[{k}] += delta; "
-            f"if (delta > largest[{k}]) largest[{k}] = delta;" for k, n in enumerate(names))
+            f"if (delta > largest[{k}]) largest[{k}] = delta;"
+            for k, n in enumerate(names)
+        )
         snapshot = "\n".join(f"        before[{k}] = {prefix}_op_counts.{n};" for k, n in enumerate(names))
         slots = len(names)
         body = f"""    unsigned long before[{slots}], totals[{slots}] = {{0}}, largest[{slots}] = {{0}}, delta;
@@ -191,8 +211,18 @@ def arm_sizes(source: Path, prefix: str, folder: Path) -> tuple[dict | None, dic
     main = folder / "firmware.c"
     main.write_text(_firmware(prefix))
     image = folder / "firmware.elf"
-    command = ["arm-none-eabi-gcc", "-std=c99", "-O2", *ARM_FLAGS, str(source), str(main), "-lm",
-               "--specs=nosys.specs", "-o", str(image)]
+    command = [
+        "arm-none-eabi-gcc",
+        "-std=c99",
+        "-O2",
+        *ARM_FLAGS,
+        str(source),
+        str(main),
+        "-lm",
+        "--specs=nosys.specs",
+        "-o",
+        str(image),
+    ]
     if subprocess.run(command, capture_output=True).returncode != 0:
         return obj, None
     lines = subprocess.run(["arm-none-eabi-size", str(image)], capture_output=True, text=True).stdout.splitlines()
@@ -222,9 +252,12 @@ def object_size(source: Path, folder: Path, compiler: str | None = None, flags=N
         parts = line.split()
         if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
             sections[parts[0]] = int(parts[1])
-    return {"code": sections.get(".text", 0),
-            "constants": sum(v for k, v in sections.items() if k.startswith(".rodata")),
-            "data": sections.get(".data", 0), "bss": sections.get(".bss", 0)}
+    return {
+        "code": sections.get(".text", 0),
+        "constants": sum(v for k, v in sections.items() if k.startswith(".rodata")),
+        "data": sections.get(".data", 0),
+        "bss": sections.get(".bss", 0),
+    }
 
 
 def operation_counts(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None, files=None):
@@ -239,22 +272,31 @@ def operation_counts(scenario, folder: Path, prefix: str = "fz", compiler: str |
     (count_folder / counted.header_name).write_text(counted.header)
     (count_folder / counted.source_name).write_text(counted.source)
     (count_folder / "count.c").write_text(_harness(prefix, True))
-    counter = compile_c([count_folder / counted.source_name, count_folder / "count.c"], count_folder / "count",
-                        COMPILE_FLAGS.split(), compiler)
+    counter = compile_c(
+        [count_folder / counted.source_name, count_folder / "count.c"],
+        count_folder / "count",
+        COMPILE_FLAGS.split(),
+        compiler,
+    )
     counts = _run(counter, files.trajectory)
-    return ({name: counts[name][0] for name in COUNTED}, {name: int(counts[name][1]) for name in COUNTED},
-            files.samples)
+    return (
+        {name: counts[name][0] for name in COUNTED},
+        {name: int(counts[name][1]) for name in COUNTED},
+        files.samples,
+    )
 
 
-def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = None, timing: bool = True,
-            repeats: int = 20) -> Footprint:
+def measure(
+    scenario, folder: Path, prefix: str = "fz", compiler: str | None = None, timing: bool = True, repeats: int = 20
+) -> Footprint:
     """The footprint of ``scenario``'s exported step (writes into ``folder``)."""
     folder = Path(folder)
     files = export_c(scenario, folder / "plain", prefix)
     mean, largest_counts, samples = operation_counts(scenario, folder, prefix, compiler, files)
     (files.folder / "timing.c").write_text(_harness(prefix, False))
-    timer = compile_c([files.source, files.folder / "timing.c"], files.folder / "timing", COMPILE_FLAGS.split(),
-                      compiler)
+    timer = compile_c(
+        [files.source, files.folder / "timing.c"], files.folder / "timing", COMPILE_FLAGS.split(), compiler
+    )
     timed = _run(timer, files.trajectory, repeats if timing else 1)
     ns = timed["ns_per_step"][0] if timing else None
     arm, image = arm_sizes(files.source, prefix, files.folder)
@@ -270,8 +312,19 @@ def measure(scenario, folder: Path, prefix: str = "fz", compiler: str | None = N
     ram32 = g.ram(4)
     largest = sorted(((".".join(m.path), m.bytes()) for m in g.state), key=lambda item: -item[1])[:4]
     return Footprint(
-        scenario=g.scenario.name, kind=g.kind, rules=rules, state_bytes=int(timed["sizeof_state"][0]),
-        params_bytes=int(timed["sizeof_params"][0]), state_bytes_32=ram32["state"], params_bytes_32=ram32["params"],
-        object_size=object_size(files.source, files.folder, compiler), arm_object_size=arm, arm_image_size=image,
-        operations=mean, operations_max=largest_counts, ns_per_step=ns, samples=samples, largest_members=largest,
+        scenario=g.scenario.name,
+        kind=g.kind,
+        rules=rules,
+        state_bytes=int(timed["sizeof_state"][0]),
+        params_bytes=int(timed["sizeof_params"][0]),
+        state_bytes_32=ram32["state"],
+        params_bytes_32=ram32["params"],
+        object_size=object_size(files.source, files.folder, compiler),
+        arm_object_size=arm,
+        arm_image_size=image,
+        operations=mean,
+        operations_max=largest_counts,
+        ns_per_step=ns,
+        samples=samples,
+        largest_members=largest,
     )

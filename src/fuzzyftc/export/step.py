@@ -70,10 +70,11 @@ def sampled_step(step, z, t, u):
         _limit(u, step.limit, step.command)
         count = step.filter_state.shape[0]
         h_sub = step.dt / step.substeps
-        for sub in range(step.substeps):
+        for _substep in range(step.substeps):
             for stage in range(4):
-                _rk4_stage_state(step.filter_state, step.filter_rate, stage, RK4_NODES[stage] * h_sub, count,
-                                 step.filter_stage)
+                _rk4_stage_state(
+                    step.filter_state, step.filter_rate, stage, RK4_NODES[stage] * h_sub, count, step.filter_stage
+                )
                 filter_rates(stage, step.filter_stage, step.command, q, 0, step.filter_den, step.filter_rate)
             _rk4_update(step.filter_state, step.filter_rate, h_sub, count)
 
@@ -84,14 +85,24 @@ def pack_step(compiled) -> SampledStep:
     scenario, plant = compiled.scenario, compiled.plant
     q, n = plant.q, plant.n_states
     nf = compiled.loop.filter_den.size
-    states = compiled.Z0[n + q * nf:].copy()
+    states = compiled.Z0[n + q * nf :].copy()
     filtered = getattr(scenario.fuzzy, "inputs", "state") != "state" and compiled.controller.uses_fuzzy
     return SampledStep(
-        controller=compiled.controller.pack(scenario.controller, scenario, plant), plant=compiled.plant_data,
-        reference=compiled.loop.reference.copy(), orders=np.asarray(plant.orders, np.int64),
-        dt=float(scenario.sim.dt), states=states, rates=np.zeros_like(states),
-        yd=np.zeros((q, max(plant.orders) + 1)), uf=np.zeros(q), filtered=bool(filtered),
-        substeps=int(scenario.sim.substeps), limit=compiled.loop.limit.copy(), command=np.zeros(q),
-        filter_den=compiled.loop.filter_den.copy(), filter_state=np.zeros(q * nf), filter_stage=np.zeros(q * nf),
+        controller=compiled.controller.pack(scenario.controller, scenario, plant),
+        plant=compiled.plant_data,
+        reference=compiled.loop.reference.copy(),
+        orders=np.asarray(plant.orders, np.int64),
+        dt=float(scenario.sim.dt),
+        states=states,
+        rates=np.zeros_like(states),
+        yd=np.zeros((q, max(plant.orders) + 1)),
+        uf=np.zeros(q),
+        filtered=bool(filtered),
+        substeps=int(scenario.sim.substeps),
+        limit=compiled.loop.limit.copy(),
+        command=np.zeros(q),
+        filter_den=compiled.loop.filter_den.copy(),
+        filter_state=np.zeros(q * nf),
+        filter_stage=np.zeros(q * nf),
         filter_rate=np.zeros((4, q * nf)),
     )

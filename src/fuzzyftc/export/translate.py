@@ -146,8 +146,9 @@ def literal(value) -> Val:
         return Val(str(v), INT, PRIMARY if v >= 0 else UNARY, const=v, nonneg=v >= 0)
     if isinstance(value, (float, np.floating)):
         x = float(value)
-        return Val(float_literal(x), FLOAT, UNARY if (x < 0 or (x == 0 and math.copysign(1, x) < 0)) else PRIMARY,
-                   const=x)
+        return Val(
+            float_literal(x), FLOAT, UNARY if (x < 0 or (x == 0 and math.copysign(1, x) < 0)) else PRIMARY, const=x
+        )
     raise TypeError(value)
 
 
@@ -248,13 +249,17 @@ def terminates(stmts) -> bool:
 
 # -- names --------------------------------------------------------------------------------------
 
-C_KEYWORDS = set("""auto break case char const continue default do double else enum extern float for goto if
+C_KEYWORDS = set(
+    """auto break case char const continue default do double else enum extern float for goto if
 inline int long register restrict return short signed sizeof static struct switch typedef union unsigned void
-volatile while _Bool _Complex _Imaginary""".split())
-MATH_NAMES = set("""acos asin atan atan2 cos sin tan cosh sinh tanh acosh asinh atanh exp exp2 expm1 frexp ldexp log
+volatile while _Bool _Complex _Imaginary""".split()
+)
+MATH_NAMES = set(
+    """acos asin atan atan2 cos sin tan cosh sinh tanh acosh asinh atanh exp exp2 expm1 frexp ldexp log
 log10 log1p log2 logb modf pow sqrt cbrt hypot ceil floor fabs fmod fmin fmax fdim fma erf erfc gamma lgamma tgamma
 j0 j1 jn y0 y1 yn isnan isinf isfinite isnormal signbit copysign nan round lround trunc rint nearbyint remainder
-remquo scalbn ilogb nextafter nexttoward INFINITY NAN HUGE_VAL fpclassify main""".split())
+remquo scalbn ilogb nextafter nexttoward INFINITY NAN HUGE_VAL fpclassify main""".split()
+)
 RESERVED = C_KEYWORDS | MATH_NAMES | {"P", "S"}
 
 
@@ -281,18 +286,33 @@ def snake(text: str) -> str:
 # -- math ---------------------------------------------------------------------------------------
 
 MATH_FUNCTIONS = {  # math.<name>: (C function, arity, result type)
-    "exp": ("exp", 1, FLOAT), "log": ("log", 1, FLOAT), "log10": ("log10", 1, FLOAT), "sqrt": ("sqrt", 1, FLOAT),
-    "sin": ("sin", 1, FLOAT), "cos": ("cos", 1, FLOAT), "tan": ("tan", 1, FLOAT), "tanh": ("tanh", 1, FLOAT),
-    "sinh": ("sinh", 1, FLOAT), "cosh": ("cosh", 1, FLOAT), "asin": ("asin", 1, FLOAT), "acos": ("acos", 1, FLOAT),
-    "atan": ("atan", 1, FLOAT), "atan2": ("atan2", 2, FLOAT), "hypot": ("hypot", 2, FLOAT),
-    "fabs": ("fabs", 1, FLOAT), "copysign": ("copysign", 2, FLOAT), "expm1": ("expm1", 1, FLOAT),
-    "log1p": ("log1p", 1, FLOAT), "erf": ("erf", 1, FLOAT),
-    "isfinite": ("isfinite", 1, BOOL), "isnan": ("isnan", 1, BOOL), "isinf": ("isinf", 1, BOOL),
+    "exp": ("exp", 1, FLOAT),
+    "log": ("log", 1, FLOAT),
+    "log10": ("log10", 1, FLOAT),
+    "sqrt": ("sqrt", 1, FLOAT),
+    "sin": ("sin", 1, FLOAT),
+    "cos": ("cos", 1, FLOAT),
+    "tan": ("tan", 1, FLOAT),
+    "tanh": ("tanh", 1, FLOAT),
+    "sinh": ("sinh", 1, FLOAT),
+    "cosh": ("cosh", 1, FLOAT),
+    "asin": ("asin", 1, FLOAT),
+    "acos": ("acos", 1, FLOAT),
+    "atan": ("atan", 1, FLOAT),
+    "atan2": ("atan2", 2, FLOAT),
+    "hypot": ("hypot", 2, FLOAT),
+    "fabs": ("fabs", 1, FLOAT),
+    "copysign": ("copysign", 2, FLOAT),
+    "expm1": ("expm1", 1, FLOAT),
+    "log1p": ("log1p", 1, FLOAT),
+    "erf": ("erf", 1, FLOAT),
+    "isfinite": ("isfinite", 1, BOOL),
+    "isnan": ("isnan", 1, BOOL),
+    "isinf": ("isinf", 1, BOOL),
 }
 MATH_CONSTANTS = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
 BUILTINS = ("range", "abs", "min", "max", "float", "int", "bool", "len")
-NUMBA_CASTS = {"int64": INT, "int32": INT, "intp": INT, "uint64": INT, "uint32": INT, "uintp": INT,
-               "float64": FLOAT}
+NUMBA_CASTS = {"int64": INT, "int32": INT, "intp": INT, "uint64": INT, "uint32": INT, "uintp": INT, "float64": FLOAT}
 # operations the instrumented build counts (docs/export_c.md)
 COUNTED = ("add", "mul", "div", "compare") + tuple(sorted({c for c, _, t in MATH_FUNCTIONS.values() if t == FLOAT}))
 
@@ -301,16 +321,20 @@ def helper_sources(prefix: str) -> dict[str, str]:
     """Small C helpers with Python's semantics, emitted when the code uses them."""
     return {
         "fmin": f"static double {prefix}_fmin(double a, double b)\n{{\n    return b < a ? b : a;  /* Python's min */"
-                "\n}",
+        "\n}",
         "fmax": f"static double {prefix}_fmax(double a, double b)\n{{\n    return b > a ? b : a;  /* Python's max */"
-                "\n}",
+        "\n}",
         "labs": f"static long {prefix}_labs(long a)\n{{\n    return a < 0 ? -a : a;\n}}",
         "lmin": f"static long {prefix}_lmin(long a, long b)\n{{\n    return b < a ? b : a;\n}}",
         "lmax": f"static long {prefix}_lmax(long a, long b)\n{{\n    return b > a ? b : a;\n}}",
-        "floordiv": (f"static long {prefix}_floordiv(long a, long b)\n{{\n    long q = a / b;  /* Python's a // b */\n"
-                     "    return (a % b != 0 && (a < 0) != (b < 0)) ? q - 1 : q;\n}"),
-        "mod": (f"static long {prefix}_mod(long a, long b)\n{{\n    long r = a % b;  /* Python's a % b */\n"
-                "    return (r != 0 && (r < 0) != (b < 0)) ? r + b : r;\n}"),
+        "floordiv": (
+            f"static long {prefix}_floordiv(long a, long b)\n{{\n    long q = a / b;  /* Python's a // b */\n"
+            "    return (a % b != 0 && (a < 0) != (b < 0)) ? q - 1 : q;\n}"
+        ),
+        "mod": (
+            f"static long {prefix}_mod(long a, long b)\n{{\n    long r = a % b;  /* Python's a % b */\n"
+            "    return (r != 0 && (r < 0) != (b < 0)) ? r + b : r;\n}"
+        ),
     }
 
 
@@ -414,8 +438,11 @@ def _arg_key(arg: Val):
     if isinstance(arg.type, ArrayType):
         return ("array", arg.type.dtype, arg.type.shape)
     if arg.is_const:
-        return ("const", type(arg.const).__name__, arg.const if not (isinstance(arg.const, float)
-                                                                     and math.isnan(arg.const)) else "nan")
+        return (
+            "const",
+            type(arg.const).__name__,
+            arg.const if not (isinstance(arg.const, float) and math.isnan(arg.const)) else "nan",
+        )
     return ("scalar", arg.type)
 
 
@@ -428,8 +455,10 @@ def function_source(function) -> tuple[ast.FunctionDef, str, int]:
         source = textwrap.dedent(inspect.getsource(function))
         path = inspect.getsourcefile(function) or "?"
     except (OSError, TypeError):
-        raise TranslationError(f"{getattr(function, '__qualname__', function)}: no Python source to translate "
-                               "(defined interactively or compiled)") from None
+        raise TranslationError(
+            f"{getattr(function, '__qualname__', function)}: no Python source to translate "
+            "(defined interactively or compiled)"
+        ) from None
     tree = ast.parse(source)
     node = tree.body[0]
     if not isinstance(node, ast.FunctionDef):
@@ -514,7 +543,7 @@ class FunctionTranslator:
             elif isinstance(node, ast.NamedExpr):
                 self.fail(node, "assignment expressions cannot be translated")
             for t in targets:
-                for name in ([t] if isinstance(t, ast.Name) else t.elts if isinstance(t, ast.Tuple) else []):
+                for name in [t] if isinstance(t, ast.Name) else t.elts if isinstance(t, ast.Tuple) else []:
                     if isinstance(name, ast.Name):
                         self.assign_count[name.id] = self.assign_count.get(name.id, 0) + 1
         for name in self.loop_targets:
@@ -525,8 +554,8 @@ class FunctionTranslator:
         # C's scoping of `for (long j = ...)` agrees with Python's
         for node in ast.walk(fn):
             if isinstance(node, (ast.Assign, ast.AugAssign)):
-                for t in (node.targets if isinstance(node, ast.Assign) else [node.target]):
-                    for name in ([t] if isinstance(t, ast.Name) else t.elts if isinstance(t, ast.Tuple) else []):
+                for t in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                    for name in [t] if isinstance(t, ast.Name) else t.elts if isinstance(t, ast.Tuple) else []:
                         if isinstance(name, ast.Name) and name.id in self.loop_targets:
                             self.fail(node, f"loop variable {name.id!r} is also assigned by an assignment")
         self._check_loop_scopes(fn.body, frozenset())
@@ -539,7 +568,7 @@ class FunctionTranslator:
                 self._check_loop_scopes(stmt.body, active | {stmt.target.id})
                 self._check_loop_scopes(stmt.orelse, active)
                 continue
-            for name, value in ast.iter_fields(stmt):
+            for _field, value in ast.iter_fields(stmt):
                 if isinstance(value, list) and value and isinstance(value[0], ast.stmt):
                     self._check_loop_scopes(value, active)
                 elif isinstance(value, ast.AST):
@@ -551,8 +580,12 @@ class FunctionTranslator:
 
     def _check_reads(self, node, active):
         for sub in ast.walk(node):
-            if isinstance(sub, ast.Name) and isinstance(sub.ctx, ast.Load) and sub.id in self.loop_targets \
-                    and sub.id not in active:
+            if (
+                isinstance(sub, ast.Name)
+                and isinstance(sub.ctx, ast.Load)
+                and sub.id in self.loop_targets
+                and sub.id not in active
+            ):
                 self.fail(sub, f"loop variable {sub.id!r} is read outside its loop")
 
     def setup(self, args, seeded):
@@ -692,8 +725,10 @@ class FunctionTranslator:
         if name in self.param_names:
             if name in self.bindings or isinstance(self.param_by_name[name][1], ArrayType):
                 self.fail(node, f"parameter {name!r} is reassigned")
-            if value.type not in SCALARS or unify(self.param_by_name[name][1], value.type) != \
-                    self.param_by_name[name][1]:
+            if (
+                value.type not in SCALARS
+                or unify(self.param_by_name[name][1], value.type) != self.param_by_name[name][1]
+            ):
                 self.fail(node, f"parameter {name!r} is reassigned a value of another type")
             return [SetLocal(cname, value)]
         if value.elements:  # a tuple literal: a local C array
@@ -737,8 +772,9 @@ class FunctionTranslator:
         if isinstance(node.target, ast.Name):
             name = node.target.id
             cname = c_name(name)
-            if name in self.bindings or (name in self.param_by_name
-                                         and isinstance(self.param_by_name[name][1], ArrayType)):
+            if name in self.bindings or (
+                name in self.param_by_name and isinstance(self.param_by_name[name][1], ArrayType)
+            ):
                 self.fail(node, f"{name!r} cannot be updated in place")
             current = self.load_name(name, node)
             rhs = self.scalar(node.value, "an operand")
@@ -791,8 +827,14 @@ class FunctionTranslator:
         if not isinstance(node.target, ast.Name):
             self.fail(node, "a for loop over anything but one name")
         it = node.iter
-        if not (isinstance(it, ast.Call) and isinstance(it.func, ast.Name) and it.func.id == "range"
-                and it.func.id not in self.local_names and not it.keywords and 1 <= len(it.args) <= 3):
+        if not (
+            isinstance(it, ast.Call)
+            and isinstance(it.func, ast.Name)
+            and it.func.id == "range"
+            and it.func.id not in self.local_names
+            and not it.keywords
+            and 1 <= len(it.args) <= 3
+        ):
             self.fail(node, "a for loop over anything but range(...)")
         bounds = [self.integer(a, "a range bound") for a in it.args]
         if len(bounds) == 1:
@@ -807,10 +849,12 @@ class FunctionTranslator:
         if start.is_const and stop.is_const and len(range(start.const, stop.const, step)) == 0:
             return []
         out: list = []
-        assigned = {n.id for sub in node.body for n in ast.walk(sub)
-                    if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
-        mutable_reads = {c_name(a) for a in assigned} | {"S"} | {c for c, t, _ in self.spec.params
-                                                           if isinstance(t, ArrayType)}
+        assigned = {
+            n.id for sub in node.body for n in ast.walk(sub) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)
+        }
+        mutable_reads = (
+            {c_name(a) for a in assigned} | {"S"} | {c for c, t, _ in self.spec.params if isinstance(t, ArrayType)}
+        )
         if not stop.is_const and (stop.names & mutable_reads or not stop.pure):
             hoisted = f"{c_name(node.target.id)}_stop"  # set right before its loop, so loops may share it
             self.local_types[hoisted] = INT
@@ -860,8 +904,9 @@ class FunctionTranslator:
         if isinstance(node, ast.Subscript):
             return self.subscript(node)
         if isinstance(node, ast.BinOp):
-            return self.binop(type(node.op), self.scalar(node.left, "an operand"),
-                              self.scalar(node.right, "an operand"), node)
+            return self.binop(
+                type(node.op), self.scalar(node.left, "an operand"), self.scalar(node.right, "an operand"), node
+            )
         if isinstance(node, ast.UnaryOp):
             return self.unary(node, test)
         if isinstance(node, ast.BoolOp):
@@ -874,9 +919,14 @@ class FunctionTranslator:
                 return self.expr(node.body if cond.const else node.orelse)
             a, b = self.scalar(node.body, "a branch"), self.scalar(node.orelse, "a branch")
             t = unify(a.type, b.type) if a.type != b.type else a.type
-            return Val(f"{paren(cond, OR)} ? {paren(a, OR)} : {paren(b, COND)}", t, COND,
-                       names=cond.names | a.names | b.names, pure=cond.pure and a.pure and b.pure,
-                       nonneg=a.nonneg and b.nonneg)
+            return Val(
+                f"{paren(cond, OR)} ? {paren(a, OR)} : {paren(b, COND)}",
+                t,
+                COND,
+                names=cond.names | a.names | b.names,
+                pure=cond.pure and a.pure and b.pure,
+                nonneg=a.nonneg and b.nonneg,
+            )
         if isinstance(node, ast.Call):
             return self.call(node)
         if isinstance(node, ast.Tuple):
@@ -930,8 +980,7 @@ class FunctionTranslator:
             self.fail(node, f"{name!r} is a module: the module {obj.__name__} cannot be translated")
         if getattr(obj, "__self__", None) is math and getattr(obj, "__name__", "") in MATH_FUNCTIONS:
             return Val(type=Builtin("math." + obj.__name__))  # from math import exp
-        if isinstance(obj, tuple) and obj and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                  for v in obj):
+        if isinstance(obj, tuple) and obj and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in obj):
             return Val(type=TupleType(name), const=obj)
         function = python_function(obj)
         if function is not None:
@@ -974,8 +1023,12 @@ class FunctionTranslator:
                 self.fail(node, f"field {attr!r}: arrays of {value.dtype} cannot be translated")
             code, holder = self.program.field_code(path)
             self.program.values[path] = value
-            return Val(code, ArrayType(dtype, tuple(value.shape), ("field",) + path), names=frozenset({holder}),
-                       offset=literal(0))
+            return Val(
+                code,
+                ArrayType(dtype, tuple(value.shape), ("field",) + path),
+                names=frozenset({holder}),
+                offset=literal(0),
+            )
         if isinstance(value, (float, np.floating)) and not isinstance(value, bool):
             code, holder = self.program.field_code(path)
             self.program.values[path] = float(value)
@@ -1021,12 +1074,16 @@ class FunctionTranslator:
                 idx = literal(idx.const + t.shape[d])  # Python's wraparound of a constant index
             if idx.is_const and not 0 <= idx.const < t.shape[d]:
                 self.fail(node, f"index {idx.const} is out of range for dimension {d} of size {t.shape[d]}")
-            offset = self.binop(ast.Add, offset, self.binop(ast.Mult, idx, literal(strides[d]), inode),
-                                inode)
-        rest = t.shape[len(index_nodes):]
+            offset = self.binop(ast.Add, offset, self.binop(ast.Mult, idx, literal(strides[d]), inode), inode)
+        rest = t.shape[len(index_nodes) :]
         if rest:  # a view
-            return Val(base.code, ArrayType(t.dtype, rest, t.root), names=base.names | offset.names,
-                       offset=offset, pure=base.pure and offset.pure)
+            return Val(
+                base.code,
+                ArrayType(t.dtype, rest, t.root),
+                names=base.names | offset.names,
+                offset=offset,
+                pure=base.pure and offset.pure,
+            )
         self.mark(t, write, node)
         if also_read:
             self.mark(t, False, node)
@@ -1045,9 +1102,14 @@ class FunctionTranslator:
         t = FLOAT if op is ast.Div else unify(a.type if a.type != BOOL else INT, b.type if b.type != BOOL else INT)
         if a.is_const and b.is_const:
             try:
-                value = {ast.Add: lambda x, y: x + y, ast.Sub: lambda x, y: x - y, ast.Mult: lambda x, y: x * y,
-                         ast.Div: lambda x, y: x / y, ast.FloorDiv: lambda x, y: x // y,
-                         ast.Mod: lambda x, y: x % y}[op](a.const, b.const)
+                value = {
+                    ast.Add: lambda x, y: x + y,
+                    ast.Sub: lambda x, y: x - y,
+                    ast.Mult: lambda x, y: x * y,
+                    ast.Div: lambda x, y: x / y,
+                    ast.FloorDiv: lambda x, y: x // y,
+                    ast.Mod: lambda x, y: x % y,
+                }[op](a.const, b.const)
                 if t == FLOAT and op in (ast.FloorDiv, ast.Mod):
                     raise ZeroDivisionError  # float // and % are refused below
                 return literal(float(value) if t == FLOAT else int(value))
@@ -1072,12 +1134,16 @@ class FunctionTranslator:
         if op in (ast.FloorDiv, ast.Mod):
             if a.nonneg and b.nonneg:
                 sym = "/" if op is ast.FloorDiv else "%"
-                return Val(f"{paren(a, MUL)} {sym} {paren(b, MUL + 1)}", INT, MUL, names=names, pure=pure,
-                           nonneg=True)
+                return Val(f"{paren(a, MUL)} {sym} {paren(b, MUL + 1)}", INT, MUL, names=names, pure=pure, nonneg=True)
             helper = "floordiv" if op is ast.FloorDiv else "mod"
             self.program.helpers.add(helper)
-            return Val(f"{self.program.prefix}_{helper}({a.code}, {b.code})", INT, names=names, pure=pure,
-                       nonneg=op is ast.Mod and b.is_const and b.const > 0)
+            return Val(
+                f"{self.program.prefix}_{helper}({a.code}, {b.code})",
+                INT,
+                names=names,
+                pure=pure,
+                nonneg=op is ast.Mod and b.is_const and b.const > 0,
+            )
         sym = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}[op]
         prec = ADD if op in (ast.Add, ast.Sub) else MUL
         left = paren(a, prec)
@@ -1133,22 +1199,27 @@ class FunctionTranslator:
         if not is_and:  # -Wparentheses: && inside || gets its own parentheses
             parts = [f"({v.code})" if v.prec == AND else p for v, p in zip(kept, parts)]
         names = frozenset().union(*(v.names for v in kept))
-        return Val((" && " if is_and else " || ").join(parts), BOOL, prec, names=names,
-                   pure=all(v.pure for v in kept))
+        return Val((" && " if is_and else " || ").join(parts), BOOL, prec, names=names, pure=all(v.pure for v in kept))
 
     def compare(self, node: ast.Compare) -> Val:
         symbols = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
-        operands = [self.scalar(node.left, "a compared value")] + [self.scalar(c, "a compared value")
-                                                                   for c in node.comparators]
+        operands = [self.scalar(node.left, "a compared value")] + [
+            self.scalar(c, "a compared value") for c in node.comparators
+        ]
         parts = []
         for k, op in enumerate(node.ops):
             if type(op) not in symbols:
                 self.fail(node, f"the comparison {type(op).__name__}")
             a, b = operands[k], operands[k + 1]
             if a.is_const and b.is_const:
-                value = {ast.Lt: a.const < b.const, ast.LtE: a.const <= b.const, ast.Gt: a.const > b.const,
-                         ast.GtE: a.const >= b.const, ast.Eq: a.const == b.const,
-                         ast.NotEq: a.const != b.const}[type(op)]
+                value = {
+                    ast.Lt: a.const < b.const,
+                    ast.LtE: a.const <= b.const,
+                    ast.Gt: a.const > b.const,
+                    ast.GtE: a.const >= b.const,
+                    ast.Eq: a.const == b.const,
+                    ast.NotEq: a.const != b.const,
+                }[type(op)]
                 if not value:
                     return literal(False)
                 continue
@@ -1165,8 +1236,13 @@ class FunctionTranslator:
             return literal(True)
         if len(parts) == 1:
             return parts[0]
-        return Val(" && ".join(paren(p, AND + 1) for p in parts), BOOL, AND,
-                   names=frozenset().union(*(p.names for p in parts)), pure=all(p.pure for p in parts))
+        return Val(
+            " && ".join(paren(p, AND + 1) for p in parts),
+            BOOL,
+            AND,
+            names=frozenset().union(*(p.names for p in parts)),
+            pure=all(p.pure for p in parts),
+        )
 
     # -- calls ---------------------------------------------------------------------------------
     def call(self, node: ast.Call) -> Val:
@@ -1195,7 +1271,7 @@ class FunctionTranslator:
         materialized = []
         for k, a in enumerate(args):
             if a.elements:  # a runtime tuple argument: a local C array
-                params = ref.function.__code__.co_varnames[:ref.function.__code__.co_argcount]
+                params = ref.function.__code__.co_varnames[: ref.function.__code__.co_argcount]
                 name = c_name(params[k]) if k < len(params) else "values"
                 while name in self.local_arrays or name in self.local_types or name in self.param_index:
                     name += "_"
@@ -1286,9 +1362,13 @@ class FunctionTranslator:
                     continue
                 helper = ("f" if t == FLOAT else "l") + name
                 self.program.helpers.add(helper)
-                acc = Val(f"{prefix}_{helper}({acc.code}, {v.code})", t, names=acc.names | v.names,
-                          pure=acc.pure and v.pure, nonneg=acc.nonneg and v.nonneg if name == "min"
-                          else acc.nonneg or v.nonneg)
+                acc = Val(
+                    f"{prefix}_{helper}({acc.code}, {v.code})",
+                    t,
+                    names=acc.names | v.names,
+                    pure=acc.pure and v.pure,
+                    nonneg=acc.nonneg and v.nonneg if name == "min" else acc.nonneg or v.nonneg,
+                )
             return acc
         if name == "float":
             return self.cast_float(args[0])
@@ -1388,8 +1468,14 @@ def value_pointer(v: Val) -> Val:
     offset = v.offset or literal(0)
     if offset.is_const and offset.const == 0:
         return Val(v.code, v.type, _pointer_prec(v.code), names=v.names, pure=v.pure, offset=literal(0))
-    return Val(f"{v.code} + {paren(offset, ADD + 1)}", v.type, ADD, names=v.names | offset.names,
-               pure=v.pure and offset.pure, offset=literal(0))
+    return Val(
+        f"{v.code} + {paren(offset, ADD + 1)}",
+        v.type,
+        ADD,
+        names=v.names | offset.names,
+        pure=v.pure and offset.pure,
+        offset=literal(0),
+    )
 
 
 def python_function(obj):
@@ -1571,8 +1657,11 @@ def emit_function(spec: Specialization, prefix: str, signature: str | None = Non
     """The C definition of ``spec`` (``signature`` replaces the generated one for the entry)."""
     rtype = C_SCALAR[spec.return_type] if spec.return_type else "void"
     if signature is None:
-        params = ([f"{prefix}_state *S"] if spec.uses_S else []) + \
-                 ([f"const {prefix}_params *P"] if spec.uses_P else []) + spec.param_decls
+        params = (
+            ([f"{prefix}_state *S"] if spec.uses_S else [])
+            + ([f"const {prefix}_params *P"] if spec.uses_P else [])
+            + spec.param_decls
+        )
         signature = f"static {rtype} {spec.cname}({', '.join(params) or 'void'})"
     lines = [signature, "{"]
     for name in void_params:
@@ -1669,6 +1758,7 @@ def c_function(function, arg_types: list[str], name: str, prefix: str = "fz") ->
     for spec in program.reachable(entry):
         if spec is not entry:
             parts.append(emit_function(spec, prefix) + "\n")
-    parts.append(emit_function(entry, prefix, signature=f"{rtype} {name}({', '.join(declared) or 'void'})",
-                               void_params=unused))
+    parts.append(
+        emit_function(entry, prefix, signature=f"{rtype} {name}({', '.join(declared) or 'void'})", void_params=unused)
+    )
     return "\n".join(parts) + "\n"

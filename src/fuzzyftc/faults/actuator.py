@@ -32,8 +32,9 @@ import numpy as np
 
 from .expressions import Program, ProgramTable
 
-Kind = Literal["generic", "bias", "lock_in_place", "drift", "loss_of_accuracy", "loss_of_effectiveness", "total_loss",
-               "stuck"]
+Kind = Literal[
+    "generic", "bias", "lock_in_place", "drift", "loss_of_accuracy", "loss_of_effectiveness", "total_loss", "stuck"
+]
 KINDS = get_args(Kind)
 ALL_TARGETS = -1
 

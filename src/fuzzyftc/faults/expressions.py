@@ -24,8 +24,26 @@ from ..limits import MAX_EXPRESSION_LENGTH
 
 # op codes
 CONST, VAR, ADD, SUB, MUL, DIV, POW, NEG = range(8)
-_UNARY = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "exp", "log",
-          "log10", "sqrt", "abs", "sign", "floor", "ceil", "step")
+_UNARY = (
+    "sin",
+    "cos",
+    "tan",
+    "asin",
+    "acos",
+    "atan",
+    "sinh",
+    "cosh",
+    "tanh",
+    "exp",
+    "log",
+    "log10",
+    "sqrt",
+    "abs",
+    "sign",
+    "floor",
+    "ceil",
+    "step",
+)
 _BINARY = ("atan2", "min", "max", "hypot")
 UNARY_BASE = 16
 BINARY_BASE = 48
@@ -57,8 +75,9 @@ class Program:
         variables = np.ascontiguousarray(variables, dtype=np.float64).ravel()
         needed = int(max((self.args[p] for p in range(self.ops.size) if self.ops[p] == VAR), default=-1)) + 1
         if variables.size < needed:
-            raise ExpressionError(f"expression {self.source!r} reads variable {needed - 1}, but {variables.size} "
-                                  f"variables were given")
+            raise ExpressionError(
+                f"expression {self.source!r} reads variable {needed - 1}, but {variables.size} variables were given"
+            )
         stack = np.empty(MAX_STACK)
         return evaluate_program(self.ops, self.args, 0, self.ops.size, variables, stack)
 
@@ -68,8 +87,10 @@ def _clip(source: str, limit: int = 60) -> str:
 
 
 def _allowed_text(variables) -> str:
-    return (f"names {', '.join(variables)}, constants {', '.join(CONSTANTS)}, numbers, + - * / **, "
-            f"and functions {', '.join(FUNCTIONS)}")
+    return (
+        f"names {', '.join(variables)}, constants {', '.join(CONSTANTS)}, numbers, + - * / **, "
+        f"and functions {', '.join(FUNCTIONS)}"
+    )
 
 
 def compile_expression(source, variables: dict[str, int], indexed: dict[str, tuple[int, int]] | None = None) -> Program:
@@ -231,7 +252,7 @@ def evaluate_program(ops, args, start, stop, variables, stack):
             elif op == DIV:
                 r = a / b
             elif op == POW:
-                r = a ** b
+                r = a**b
             elif op == BINARY_BASE:
                 r = math.atan2(a, b)
             elif op == BINARY_BASE + 1:

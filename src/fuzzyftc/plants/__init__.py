@@ -1,7 +1,15 @@
 """Plants in the paper's form (1): the built-in ones and a registry for users' own."""
 
-from .base import (PLANT_FUNCTION_TYPE, PLANT_SIGNATURE, Plant, PlantArrays, PlantData, PlantDynamics, check_plant,
-                   plant_dynamics)
+from .base import (
+    PLANT_FUNCTION_TYPE,
+    PLANT_SIGNATURE,
+    Plant,
+    PlantArrays,
+    PlantData,
+    PlantDynamics,
+    check_plant,
+    plant_dynamics,
+)
 from .double_integrator import DOUBLE_INTEGRATOR
 from .single_pendulum import SINGLE_PENDULUM
 from .two_pendulums import TWO_PENDULUMS
@@ -44,6 +52,18 @@ register_plant(SINGLE_PENDULUM, check=False)
 register_plant(DOUBLE_INTEGRATOR, check=False)
 
 __all__ = [
-    "PLANT_FUNCTION_TYPE", "PLANT_SIGNATURE", "Plant", "check_plant", "PlantArrays", "PlantData", "PlantDynamics", "plant_dynamics", "register_plant",
-    "get_plant", "plant_names", "TWO_PENDULUMS", "SINGLE_PENDULUM", "DOUBLE_INTEGRATOR",
+    "PLANT_FUNCTION_TYPE",
+    "PLANT_SIGNATURE",
+    "Plant",
+    "check_plant",
+    "PlantArrays",
+    "PlantData",
+    "PlantDynamics",
+    "plant_dynamics",
+    "register_plant",
+    "get_plant",
+    "plant_names",
+    "TWO_PENDULUMS",
+    "SINGLE_PENDULUM",
+    "DOUBLE_INTEGRATOR",
 ]

@@ -23,8 +23,9 @@ plant: the kernel calls the plant through a function pointer and is not recompil
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -159,7 +160,11 @@ class Plant:
     non_negative: tuple[str, ...] = ()
 
     def __post_init__(self):
-        if callable(self.dynamics) and not isinstance(self.dynamics, PlantDynamics) and not hasattr(self.dynamics, "address"):
+        if (
+            callable(self.dynamics)
+            and not isinstance(self.dynamics, PlantDynamics)
+            and not hasattr(self.dynamics, "address")
+        ):
             # a plain function (not decorated with @plant_dynamics): decorate it here
             object.__setattr__(self, "dynamics", PlantDynamics(self.dynamics))
         if not self.orders or any(int(n) < 1 for n in self.orders):
@@ -220,8 +225,9 @@ class Plant:
     def pack(self, params: dict[str, float | str]) -> PlantArrays:
         """The plant's arrays with ``params`` for the compiled loop (its function is
         :attr:`compiled_dynamics`)."""
-        return PlantArrays(self.pack_params(params), np.asarray(self.orders, np.int64),
-                           np.asarray(self.offsets, np.int64))
+        return PlantArrays(
+            self.pack_params(params), np.asarray(self.orders, np.int64), np.asarray(self.offsets, np.int64)
+        )
 
     def pack_params(self, params: dict[str, float | str]) -> np.ndarray:
         """Parameters in the order of ``defaults``, string choices replaced by their index.
@@ -272,8 +278,10 @@ def check_plant(plant: Plant) -> None:
         parameters = []
     positional = [p for p in parameters if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
     if len(positional) != 5 or len(parameters) != 5:
-        raise ValueError(f"plant {name!r}: its dynamics must have the signature f(t, x, u, params, out), got "
-                         f"{getattr(py_func, '__name__', 'f')}{inspect.signature(py_func) if parameters else '(?)'}")
+        raise ValueError(
+            f"plant {name!r}: its dynamics must have the signature f(t, x, u, params, out), got "
+            f"{getattr(py_func, '__name__', 'f')}{inspect.signature(py_func) if parameters else '(?)'}"
+        )
     n, q = plant.n_states, plant.q
     params = plant.pack_params(dict(plant.defaults))
     x = np.asarray(plant.x0, dtype=np.float64)
@@ -286,21 +294,29 @@ def check_plant(plant: Plant) -> None:
     except numba.core.errors.NumbaError as exc:
         raise ValueError(f"plant {name!r}: its dynamics do not compile with Numba: {_first_line(exc)}") from None
     except IndexError as exc:
-        raise ValueError(f"plant {name!r}: its dynamics index out of range on a trial call (x has {n} entries, "
-                         f"u and out {q}, params {params.size}): {_first_line(exc)}") from None
+        raise ValueError(
+            f"plant {name!r}: its dynamics index out of range on a trial call (x has {n} entries, "
+            f"u and out {q}, params {params.size}): {_first_line(exc)}"
+        ) from None
     except Exception as exc:
-        raise ValueError(f"plant {name!r}: its dynamics failed on a trial call f(0, x0, u = 0, defaults, out): "
-                         f"{type(exc).__name__}: {_first_line(exc)}") from None
+        raise ValueError(
+            f"plant {name!r}: its dynamics failed on a trial call f(0, x0, u = 0, defaults, out): "
+            f"{type(exc).__name__}: {_first_line(exc)}"
+        ) from None
     if returned is not None:
-        raise ValueError(f"plant {name!r}: its dynamics return {returned!r}; write the {q} highest derivatives into "
-                         "out[0..q-1] and return nothing")
+        raise ValueError(
+            f"plant {name!r}: its dynamics return {returned!r}; write the {q} highest derivatives into "
+            "out[0..q-1] and return nothing"
+        )
     unwritten = [i for i in range(q) if np.isnan(out[i]) and np.isnan(sentinel[i])]
     if unwritten:
-        raise ValueError(f"plant {name!r}: its dynamics leave out[{unwritten[0]}] unwritten; write every one of the "
-                         f"{q} highest derivatives into out")
+        raise ValueError(
+            f"plant {name!r}: its dynamics leave out[{unwritten[0]}] unwritten; write every one of the "
+            f"{q} highest derivatives into out"
+        )
     if not all(math.isfinite(v) for v in out):
         raise ValueError(f"plant {name!r}: its dynamics give {out.tolist()} at x0 with u = 0: not finite")
     try:
-        plant.compiled_dynamics
+        _ = plant.compiled_dynamics  # compiles it now, so that a failure is reported here
     except Exception as exc:
         raise ValueError(f"plant {name!r}: its dynamics do not compile with Numba: {_first_line(exc)}") from None

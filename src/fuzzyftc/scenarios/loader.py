@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import re
 import tomllib
+from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import tomli_w
 from pydantic import BaseModel, ValidationError
@@ -39,8 +40,10 @@ def preset_names() -> list[str]:
 def _read_source(name_or_path: str | Path) -> tuple[str, str]:
     """``(label, text)`` of a preset name or a file path."""
     if not isinstance(name_or_path, (str, Path)):
-        raise ScenarioError(f"expected a preset name or a file path, got {type(name_or_path).__name__} "
-                            f"{name_or_path!r}; presets: {', '.join(preset_names())}")
+        raise ScenarioError(
+            f"expected a preset name or a file path, got {type(name_or_path).__name__} "
+            f"{name_or_path!r}; presets: {', '.join(preset_names())}"
+        )
     name = str(name_or_path)
     if name in preset_names():
         text = (resources.files("fuzzyftc.scenarios") / "presets" / f"{name}.toml").read_text("utf-8")
@@ -65,8 +68,10 @@ def read_text_file(path: Path, what: str = "file") -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at position {exc.start}); "
-                            f"a {what} file is TOML in UTF-8") from None
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at position {exc.start}); "
+            f"a {what} file is TOML in UTF-8"
+        ) from None
 
 
 def parse_toml(text: str, label: str) -> dict:
@@ -137,8 +142,9 @@ def _check_key(key, label: str) -> None:
         raise ScenarioError(f"{label}: expected a dotted key such as controller.gamma, got {key!r}")
     for part in key.split("."):
         if not _KEY_PART.match(part):
-            raise ScenarioError(f"{label}: {part!r} in {key!r} is neither a name (letters, digits, _) nor an "
-                                "index (0, 1, ...)")
+            raise ScenarioError(
+                f"{label}: {part!r} in {key!r} is neither a name (letters, digits, _) nor an index (0, 1, ...)"
+            )
 
 
 def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
@@ -193,7 +199,7 @@ def _section_model(model: type[BaseModel], part, raw) -> type[BaseModel] | None:
     annotation = field.annotation
     args = getattr(annotation, "__args__", ()) or (annotation,)
     for arg in args:  # list[Section] and Section | None
-        for candidate in (getattr(arg, "__args__", ()) or (arg,)):
+        for candidate in getattr(arg, "__args__", ()) or (arg,):
             if isinstance(candidate, type) and issubclass(candidate, BaseModel):
                 return candidate
     return None
@@ -247,8 +253,9 @@ def format_validation_lines(label: str, exc: ValidationError, raw=None) -> list[
         msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             allowed, what = _allowed_keys(loc, raw or {})
-            lines.append(f"{label}: unknown key {where!r}{what}"
-                         + (f"; allowed here: {', '.join(allowed)}" if allowed else ""))
+            lines.append(
+                f"{label}: unknown key {where!r}{what}" + (f"; allowed here: {', '.join(allowed)}" if allowed else "")
+            )
         elif not loc or isinstance(err.get("input"), dict):
             lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
         else:
@@ -275,8 +282,9 @@ def load_scenario(name_or_path: str | Path, overrides: Iterable[str] | Mapping[s
     return validate_scenario(raw, label)
 
 
-def read_scenario(name_or_path: str | Path,
-                  overrides: Iterable[str] | Mapping[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+def read_scenario(
+    name_or_path: str | Path, overrides: Iterable[str] | Mapping[str, Any] | None = None
+) -> tuple[str, dict[str, Any]]:
     """``(label, raw)``: a preset or TOML file as a mapping with the overrides applied, not yet
     validated (what :func:`load_scenario` validates; an editor keeps it to change it further).
 

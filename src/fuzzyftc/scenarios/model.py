@@ -10,38 +10,53 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, create_model, field_validator, model_validator
 
-from ..config_types import (Count, NonNegative, NumberOrExpression, Positive, PositiveOrList, Real, RealOrList,
-                            Section, freeze_section, real, set_resolved)
-from ..limits import MAX_FAULTS, MAX_RULES, MAX_SEED, MAX_STEPS, MAX_SUBSTEPS
+from ..config_types import (
+    Count,
+    NonNegative,
+    NumberOrExpression,
+    Positive,
+    PositiveOrList,
+    Real,
+    RealOrList,
+    Section,
+    freeze_section,
+    real,
+    set_resolved,
+)
 from ..controllers import DEFAULT_KIND, ControllerConfig, controller_kinds, get_controller
 from ..faults import actuator as actuator_faults
 from ..faults import sensor as sensor_faults
 from ..faults.expressions import ExpressionError, compile_expression
 from ..filters.butterworth import ORDERS
+from ..limits import MAX_FAULTS, MAX_RULES, MAX_SEED, MAX_STEPS, MAX_SUBSTEPS
 from ..plants import get_plant, plant_names
 from ..references import Kind as ReferenceKind
 from ..simulation.structures import Mode
+
 
 class PlantConfig(Section):
     """``[plant]``: which plant, its parameters and initial state."""
 
     name: str = Field("two-pendulums", description="a registered plant (fuzzyftc.plant_names())")
-    params: dict[str, Any] = Field(default_factory=dict, description="the plant's parameters where they differ "
-                                                                     "from its defaults")
-    x0: list[NumberOrExpression] | None = Field(None, description="initial state, numbers or constant expressions "
-                                                                  "(\"pi/6\"); none: the plant's default")
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="the plant's parameters where they differ from its defaults"
+    )
+    x0: list[NumberOrExpression] | None = Field(
+        None, description='initial state, numbers or constant expressions ("pi/6"); none: the plant\'s default'
+    )
 
 
 class ReferenceConfig(Section):
     """``[reference]``: one signal per output; a number applies to every output (eq. 39)."""
 
     kind: ReferenceKind | list[ReferenceKind] = Field(
-        "sine", description="offset + amplitude sin(frequency t + phase), or a constant offset")
+        "sine", description="offset + amplitude sin(frequency t + phase), or a constant offset"
+    )
     amplitude: RealOrList = Field(1.0, description="amplitude (one, or one per output)")
     frequency: RealOrList = Field(1.0, description="angular frequency [rad/s]")
     phase: RealOrList = Field(0.0, description="phase [rad]")
@@ -56,15 +71,21 @@ class FuzzyConfig(Section):
     the subsystem's filtered control with ``filtered_centers`` / ``filtered_widths``.
     """
 
-    inputs: Literal["state", "state+filtered"] = Field("state", description="fuzzy inputs: the states, or the "
-                                                                            "states and the filtered control (A4)")
+    inputs: Literal["state", "state+filtered"] = Field(
+        "state", description="fuzzy inputs: the states, or the states and the filtered control (A4)"
+    )
     states: list[str] | None = Field(None, description="the states that are fuzzy inputs; none: all")
-    centers: list[Any] = Field(default_factory=lambda: [-3.5, -1.5, 0.0, 1.5, 3.5],
-                               description="centres of the Gaussian sets, one list for every input or one per input")
-    widths: Any = Field(1.6, description="standard deviations of the sets: one number, one per set, or one list "
-                                         "per input")
-    filtered_centers: list[Real] = Field(default_factory=lambda: [-6.0, -3.0, 0.0, 3.0, 6.0],
-                                         description="centres of the filtered control's sets (state+filtered)")
+    centers: list[Any] = Field(
+        default_factory=lambda: [-3.5, -1.5, 0.0, 1.5, 3.5],
+        description="centres of the Gaussian sets, one list for every input or one per input",
+    )
+    widths: Any = Field(
+        1.6, description="standard deviations of the sets: one number, one per set, or one list per input"
+    )
+    filtered_centers: list[Real] = Field(
+        default_factory=lambda: [-6.0, -3.0, 0.0, 3.0, 6.0],
+        description="centres of the filtered control's sets (state+filtered)",
+    )
     filtered_widths: Any = Field(2.5, description="widths of the filtered control's sets")
 
 
@@ -102,15 +123,17 @@ class ActuatorConfig(Section):
     saturates the controller's command to ``[-limit, limit]`` before the faults act; every
     controller sees the same limit. None: no limit."""
 
-    limit: PositiveOrList | None = Field(None, description="saturation of the command, |u_i| <= limit (one "
-                                                           "number or one per input); none: no limit")
+    limit: PositiveOrList | None = Field(
+        None, description="saturation of the command, |u_i| <= limit (one number or one per input); none: no limit"
+    )
 
 
 class DisturbanceConfig(Section):
     """``[disturbance]``: process disturbance ``d_i(t)`` in the highest-derivative channel (A6)."""
 
-    kind: Literal["gaussian", "none"] = Field("gaussian", description="Gaussian, drawn per sample period and "
-                                                                       "held, or none")
+    kind: Literal["gaussian", "none"] = Field(
+        "gaussian", description="Gaussian, drawn per sample period and held, or none"
+    )
     mean: RealOrList = Field(0.0, description="mean (one, or one per subsystem)")
     variance: RealOrList = Field(1.2, description="variance (one, or one per subsystem), >= 0")
     clip: Positive | None = Field(None, description="clip the draws to mean +- clip (bounded, Assumption 1)")
@@ -141,16 +164,16 @@ ACTUATOR_FAULT_FIELDS = {
 class ActuatorFaultConfig(Section):
     """One ``[[faults]]`` table: an actuator fault of Table 1 (see :mod:`fuzzyftc.faults.actuator`)."""
 
-    kind: actuator_faults.Kind = Field("generic", description="a named fault of Table 1, or generic "
-                                                                         "rho u + ubar")
+    kind: actuator_faults.Kind = Field("generic", description="a named fault of Table 1, or generic rho u + ubar")
     target: str = Field(description="the actuator (u1, ...) or all")
     start: NonNegative = Field(description="onset [s]: active from the first sample t_k >= start")
     end: Positive | None = Field(None, description="end [s]; none: permanent")
     value: Real | None = Field(None, description="bias: the additive value")
     rate: Real | None = Field(None, description="drift: its rate")
     origin: Literal["absolute", "onset"] = Field("absolute", description="drift: rate t, or rate (t - start) (A8)")
-    rho: NumberOrExpression | None = Field(None, description="effectiveness: a number or an expression of t, "
-                                                             "the states and inputs")
+    rho: NumberOrExpression | None = Field(
+        None, description="effectiveness: a number or an expression of t, the states and inputs"
+    )
     ubar: NumberOrExpression | None = Field(None, description="additive term: a number or an expression")
 
     @model_validator(mode="after")
@@ -158,8 +181,10 @@ class ActuatorFaultConfig(Section):
         allowed, required = ACTUATOR_FAULT_FIELDS[self.kind]
         for key in ("value", "rate", "rho", "ubar"):
             if getattr(self, key) is not None and key not in allowed:
-                raise ValueError(f"{key} is not a field of a {self.kind!r} fault (its fields: "
-                                 f"{', '.join(sorted(allowed)) or 'none beyond target, start, end'})")
+                raise ValueError(
+                    f"{key} is not a field of a {self.kind!r} fault (its fields: "
+                    f"{', '.join(sorted(allowed)) or 'none beyond target, start, end'})"
+                )
         for key in required:
             if getattr(self, key) is None:
                 raise ValueError(f"a {self.kind!r} fault needs {key!r}")
@@ -168,8 +193,10 @@ class ActuatorFaultConfig(Section):
         if self.end is not None and self.end <= self.start:
             raise ValueError(f"end = {self.end} must be after start = {self.start}")
         if self.kind == "loss_of_effectiveness" and not isinstance(self.rho, str) and not 0 <= self.rho <= 1:
-            raise ValueError(f"rho = {self.rho}: a loss of effectiveness keeps a fraction in [0, 1] "
-                             "(use kind = 'generic' for any other gain)")
+            raise ValueError(
+                f"rho = {self.rho}: a loss of effectiveness keeps a fraction in [0, 1] "
+                "(use kind = 'generic' for any other gain)"
+            )
         return self
 
 
@@ -196,8 +223,10 @@ class SimConfig(Section):
 
     T: Positive = Field(20.0, description="horizon [s] (A11)")
     dt: Positive = Field(0.01, description="step and sample period [s]")
-    mode: Mode = Field("continuous", description="continuous: RK4 with the law at every stage; sampled: "
-                                                           "the law once per dt, held (A12)")
+    mode: Mode = Field(
+        "continuous",
+        description="continuous: RK4 with the law at every stage; sampled: the law once per dt, held (A12)",
+    )
     substeps: Count = Field(1, description=f"RK4 substeps of the plant per dt in sampled mode, 1 to {MAX_SUBSTEPS:,}")
     divergence_bound: Positive = Field(1e3, description="a state beyond this ends the run as diverged")
 
@@ -205,8 +234,10 @@ class SimConfig(Section):
     def _grid(self):
         steps = self.T / self.dt
         if not steps <= MAX_STEPS:
-            raise ValueError(f"sim.T / sim.dt = {self.T:g} / {self.dt:g} = {steps:.4g} steps: at most {MAX_STEPS:,} "
-                             "(shorten sim.T or lengthen sim.dt)")
+            raise ValueError(
+                f"sim.T / sim.dt = {self.T:g} / {self.dt:g} = {steps:.4g} steps: at most {MAX_STEPS:,} "
+                "(shorten sim.T or lengthen sim.dt)"
+            )
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             raise ValueError(f"sim.T = {self.T} is not a multiple of sim.dt = {self.dt}")
         if round(steps) < 1:
@@ -224,8 +255,9 @@ class MetricsConfig(Section):
     """``[metrics]``: the recovery band and the fault time that splits the windows (SPEC 4)."""
 
     band: Positive = Field(0.05, description="recovery band on |e| [rad]")
-    fault_time: NonNegative | None = Field(None, description="the time that splits the windows; none: the "
-                                                             "earliest fault onset")
+    fault_time: NonNegative | None = Field(
+        None, description="the time that splits the windows; none: the earliest fault onset"
+    )
 
 
 class Scenario(Section):
@@ -256,28 +288,34 @@ class Scenario(Section):
     def _resolve_against_plant(self):
         """Checks that need the plant, then fill its defaults in (messages name the key)."""
         if not 0 <= self.seed <= MAX_SEED:
-            raise ValueError(f"seed = {self.seed if abs(self.seed) < 10**20 else 'an integer of %d digits' % len(str(self.seed))}: "
-                             "must be an integer from 0 to 2^63 - 1")
+            shown = self.seed if abs(self.seed) < 10**20 else f"an integer of {len(str(self.seed))} digits"
+            raise ValueError(f"seed = {shown}: must be an integer from 0 to 2^63 - 1")
         if len(self.faults) + len(self.sensor_faults) > MAX_FAULTS:
-            raise ValueError(f"{len(self.faults)} faults and {len(self.sensor_faults)} sensor faults: at most "
-                             f"{MAX_FAULTS:,} in all")
+            raise ValueError(
+                f"{len(self.faults)} faults and {len(self.sensor_faults)} sensor faults: at most {MAX_FAULTS:,} in all"
+            )
         try:
             plant = get_plant(self.plant.name)
         except KeyError:
-            raise ValueError(f"plant.name = {self.plant.name!r}: unknown plant; known: {', '.join(plant_names())}") from None
+            raise ValueError(
+                f"plant.name = {self.plant.name!r}: unknown plant; known: {', '.join(plant_names())}"
+            ) from None
         self._check_plant_params(plant)
         names = {"t": 0, **{s: 1 + j for j, s in enumerate(plant.state_names)}}
         constants_only = {}
         if self.plant.x0 is None:
             set_resolved(self.plant, "x0", list(plant.x0))
         if len(self.plant.x0) != plant.n_states:
-            raise ValueError(f"plant.x0 has {len(self.plant.x0)} entries; {plant.name} has "
-                             f"{plant.n_states} states ({', '.join(plant.state_names)})")
+            raise ValueError(
+                f"plant.x0 has {len(self.plant.x0)} entries; {plant.name} has "
+                f"{plant.n_states} states ({', '.join(plant.state_names)})"
+            )
         for j, v in enumerate(self.plant.x0):
             value = _compile(f"plant.x0[{j}]", v, constants_only)(np.zeros(1))
             if not abs(value) <= self.sim.divergence_bound:
-                raise ValueError(f"plant.x0[{j}] = {v!r} = {value:g}: beyond sim.divergence_bound = "
-                                 f"{self.sim.divergence_bound:g}")
+                raise ValueError(
+                    f"plant.x0[{j}] = {v!r} = {value:g}: beyond sim.divergence_bound = {self.sim.divergence_bound:g}"
+                )
         for key in ("kind", "amplitude", "frequency", "phase", "offset"):
             _per_item(f"reference.{key}", getattr(self.reference, key), plant.q, "outputs")
         self._check_fuzzy(plant)
@@ -294,16 +332,20 @@ class Scenario(Section):
         indexed = {"x": (1, plant.n_states), "u": (1 + plant.n_states, plant.q)}
         for f, fault in enumerate(self.faults):
             if fault.target != "all" and fault.target not in plant.input_names:
-                raise ValueError(f"faults[{f}].target = {fault.target!r}: not an actuator of {plant.name}; "
-                                 f"allowed: all, {', '.join(plant.input_names)}")
+                raise ValueError(
+                    f"faults[{f}].target = {fault.target!r}: not an actuator of {plant.name}; "
+                    f"allowed: all, {', '.join(plant.input_names)}"
+                )
             for key in ("rho", "ubar"):
                 value = getattr(fault, key)
                 if value is not None:
                     _compile(f"faults[{f}].{key}", value, variables, indexed)
         for f, fault in enumerate(self.sensor_faults):
             if fault.target != "all" and fault.target not in plant.state_names:
-                raise ValueError(f"sensor_faults[{f}].target = {fault.target!r}: not a state of {plant.name}; "
-                                 f"allowed: all, {', '.join(plant.state_names)}")
+                raise ValueError(
+                    f"sensor_faults[{f}].target = {fault.target!r}: not a state of {plant.name}; "
+                    f"allowed: all, {', '.join(plant.state_names)}"
+                )
         if self.sim.mode == "continuous" and self.sim.substeps != 1:
             raise ValueError(f"sim.substeps = {self.sim.substeps}: substeps apply to sim.mode = 'sampled' only")
         if self.metrics.fault_time is None:
@@ -312,7 +354,7 @@ class Scenario(Section):
         freeze_section(self)
         return self
 
-    def replace(self, overrides: dict) -> "Scenario":
+    def replace(self, overrides: dict) -> Scenario:
         """A new scenario: this one with dotted ``overrides`` (as ``load_scenario`` takes them),
         validated and resolved again."""
         from .loader import apply_overrides, parse_overrides, scenario_to_dict, validate_scenario
@@ -324,8 +366,9 @@ class Scenario(Section):
     def _check_plant_params(self, plant):
         for key, value in self.plant.params.items():
             if key not in plant.defaults:
-                raise ValueError(f"plant.params.{key}: unknown parameter of {plant.name}; "
-                                 f"allowed: {', '.join(plant.defaults)}")
+                raise ValueError(
+                    f"plant.params.{key}: unknown parameter of {plant.name}; allowed: {', '.join(plant.defaults)}"
+                )
             if key in plant.choices:
                 if value not in plant.choices[key]:
                     raise ValueError(f"plant.params.{key} = {value!r}: allowed: {', '.join(plant.choices[key])}")
@@ -345,19 +388,29 @@ class Scenario(Section):
             raise ValueError("fuzzy.states is empty: the fuzzy system needs at least one input")
         for name in fz.states:
             if name not in plant.state_names:
-                raise ValueError(f"fuzzy.states: {name!r} is not a state of {plant.name}; "
-                                 f"allowed: {', '.join(plant.state_names)}")
+                raise ValueError(
+                    f"fuzzy.states: {name!r} is not a state of {plant.name}; allowed: {', '.join(plant.state_names)}"
+                )
         centers, widths = _sets("fuzzy.centers", "fuzzy.widths", fz.centers, fz.widths, len(fz.states))
         (filtered_centers,), (filtered_widths,) = _sets(
-            "fuzzy.filtered_centers", "fuzzy.filtered_widths", fz.filtered_centers, fz.filtered_widths, 1)
-        for name, value in (("centers", centers), ("widths", widths), ("filtered_centers", filtered_centers),
-                            ("filtered_widths", filtered_widths)):
+            "fuzzy.filtered_centers", "fuzzy.filtered_widths", fz.filtered_centers, fz.filtered_widths, 1
+        )
+        for name, value in (
+            ("centers", centers),
+            ("widths", widths),
+            ("filtered_centers", filtered_centers),
+            ("filtered_widths", filtered_widths),
+        ):
             set_resolved(fz, name, value)
-        rules = math.prod(len(c) for c in fz.centers) * (len(fz.filtered_centers) if fz.inputs == "state+filtered" else 1)
+        rules = math.prod(len(c) for c in fz.centers) * (
+            len(fz.filtered_centers) if fz.inputs == "state+filtered" else 1
+        )
         if rules > MAX_RULES and get_controller(self.controller.kind).uses_fuzzy:
-            raise ValueError(f"fuzzy: {' x '.join(str(len(c)) for c in fz.centers)}"
-                             f"{' x %d' % len(fz.filtered_centers) if fz.inputs == 'state+filtered' else ''} = {rules:,} "
-                             f"rules per subsystem: at most {MAX_RULES:,} (fewer sets per input, or fewer inputs)")
+            filtered = f" x {len(fz.filtered_centers)}" if fz.inputs == "state+filtered" else ""
+            raise ValueError(
+                f"fuzzy: {' x '.join(str(len(c)) for c in fz.centers)}{filtered} = {rules:,} "
+                f"rules per subsystem: at most {MAX_RULES:,} (fewer sets per input, or fewer inputs)"
+            )
 
     def initial_state(self) -> np.ndarray:
         """``x(0)``, with expression entries (``"pi/6"``) evaluated."""
@@ -416,8 +469,7 @@ def _sets(ckey, wkey, centers, widths, n_inputs):
     else:
         wrows = [[widths] * len(row) for row in rows]
     if len(wrows) != n_inputs or any(len(w) != len(r) for w, r in zip(wrows, rows)):
-        raise ValueError(f"{wkey} = {widths!r}: give one width, one per set, or one list per input "
-                         f"matching {ckey}")
+        raise ValueError(f"{wkey} = {widths!r}: give one width, one per set, or one list per input matching {ckey}")
     for row in wrows:
         for v in row:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
