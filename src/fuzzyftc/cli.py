@@ -228,6 +228,9 @@ app.command("export-c")(export_c)
 from .explore.command import register as register_explore  # noqa: E402  (it uses the helpers above)
 
 register_explore(app)
+from .tuning.command import tune  # noqa: E402  (fuzzyftc.tuning: Optuna and nevergrad on Dask)
+
+app.command("tune")(tune)
 
 
 def main():

@@ -8,11 +8,15 @@
     frame = load_results("out/campaign")          # one row per run
     write_report("out/campaign")                  # out/campaign/report.html
 
+A list of runs built elsewhere (a tuner's candidates) runs on the same cluster through
+:class:`RunEvaluator` (:mod:`.evaluate`), which returns their metric rows.
+
 The modules: :mod:`.spec` (the campaign file), :mod:`.plan` (runs, seeds, scenarios),
 :mod:`.run` (Dask execution), :mod:`.storage` (Parquet parts and the manifest),
-:mod:`.report` (the HTML report), :mod:`.cli` (``fuzzyftc campaign ...``).
+:mod:`.report` (the HTML report), :mod:`.evaluate` (lists of runs), :mod:`.cli` (``fuzzyftc campaign ...``).
 """
 
+from .evaluate import RunEvaluator
 from .plan import CampaignPlan, RunPoint, load_plan, plan_from_manifest, run_streams
 from .report import write_report
 from .run import run_campaign
@@ -20,4 +24,4 @@ from .spec import CampaignError
 from .storage import load_results, read_manifest
 
 __all__ = ["CampaignError", "CampaignPlan", "RunPoint", "load_plan", "load_results", "plan_from_manifest",
-           "read_manifest", "run_campaign", "run_streams", "write_report"]
+           "read_manifest", "RunEvaluator", "run_campaign", "run_streams", "write_report"]

@@ -56,7 +56,7 @@ def simulate_chunk(plan: "CampaignPlan", chunk: int) -> "pa.Table":
     """Chunk ``chunk``'s rows (the Dask task). A run whose scenario is invalid or whose simulation
     raises is a row with its error text; a diverged run is a row with its ``diverged_at``."""
     from ..scenarios import ScenarioError
-    from ..simulation import simulate_batch
+    from .evaluate import simulate_each
     from .storage import chunk_table
 
     import_modules(plan.modules)
@@ -67,16 +67,7 @@ def simulate_chunk(plan: "CampaignPlan", chunk: int) -> "pa.Table":
             scenarios[point.run] = plan.scenario(point)
         except ScenarioError as exc:
             errors[point.run] = str(exc)
-    runs = list(scenarios)
-    try:
-        summaries = dict(zip(runs, simulate_batch([scenarios[r] for r in runs], keep="metrics", workers=1)))
-    except Exception:  # one run raised (a user's plant, say): run them one by one to find which
-        summaries = {}
-        for run in runs:
-            try:
-                summaries[run] = simulate_batch([scenarios[run]], keep="metrics", workers=1)[0]
-            except Exception as exc:
-                errors[run] = _error_text(exc)
+    summaries = simulate_each(scenarios, errors)
     return chunk_table(plan, points, summaries, errors)
 
 

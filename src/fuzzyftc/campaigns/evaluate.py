@@ -1,0 +1,140 @@
+"""Running a list of runs on the campaign's Dask cluster and returning their metric rows.
+
+A campaign file expands into its runs itself (:mod:`.plan`); a tuner builds its runs one batch at
+a time (each candidate's parameters applied to every training scenario). This is the entry for
+the second case: the runs are given as raw scenario mappings (as read from TOML, overrides
+applied), cut into chunks, and each chunk is one Dask task that validates its scenarios and runs
+them through :func:`fuzzyftc.simulate_batch` on one thread, as a campaign's chunks do
+(:func:`.run.simulate_chunk`). Rows come back in the order of the runs, whatever order the tasks
+finish in, so the result depends on the runs only.
+
+::
+
+    from fuzzyftc.campaigns import RunEvaluator
+    with RunEvaluator(workers=2) as evaluator:          # an embedded LocalCluster (or scheduler=...)
+        rows = evaluator.evaluate([raw1, raw2, ...])    # pandas.DataFrame, one row per run
+
+A row holds ``run`` (the index in the list), ``name``, ``seed``, ``outcome``, ``bounded``,
+``diverged_at``, ``error`` (what a run raised, its scenario's validation message included, or the
+plant failure inside the loop; else null) and every metric of :func:`fuzzyftc.metrics_frame`.
+With ``measure``, the task keeps the whole trajectories (``keep="full"``) and adds the columns
+``measure(result)`` returns; it must be a module-level function so that Dask can send it.
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from typing import TYPE_CHECKING, Any, Callable, Sequence
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
+#: runs per Dask task unless told otherwise: about a tenth of a second of the paper's loop
+DEFAULT_CHUNK = 16
+
+
+def simulate_each(scenarios: dict, errors: dict, keep: str = "metrics") -> dict:
+    """Run ``scenarios`` (index -> validated scenario) as one batch on one thread; a run that
+    raises (a user's plant, say) is found by running them one by one and lands in ``errors``
+    (index -> text). Returns index -> result."""
+    from ..simulation import simulate_batch
+
+    runs = list(scenarios)
+    try:
+        return dict(zip(runs, simulate_batch([scenarios[r] for r in runs], keep=keep, workers=1)))
+    except Exception:
+        results = {}
+        for run in runs:
+            try:
+                results[run] = simulate_batch([scenarios[run]], keep=keep, workers=1)[0]
+            except Exception as exc:
+                errors[run] = f"{type(exc).__name__}: {exc}"
+        return results
+
+
+def simulate_runs(runs: Sequence[tuple[int, dict]], modules: tuple[str, ...] = (),
+                  measure: Callable[[Any], dict] | None = None) -> list[dict]:
+    """The Dask task: rows of the runs ``(index, raw scenario)``, in order."""
+    from ..scenarios import ScenarioError
+    from ..scenarios.loader import validate_scenario
+    from ..simulation import metrics_frame
+    from .run import import_modules
+
+    import_modules(modules)
+    scenarios, errors = {}, {}
+    for index, raw in runs:
+        try:
+            scenarios[index] = validate_scenario(raw, f"run {index}")
+        except ScenarioError as exc:
+            errors[index] = str(exc)
+    results = simulate_each(scenarios, errors, keep="full" if measure else "metrics")
+    done = [index for index, _ in runs if index in results]
+    frame = metrics_frame([results[index] for index in done]).drop(columns="scenario", errors="ignore")
+    metric_rows = dict(zip(done, frame.to_dict("records")))
+    rows = []
+    for index, raw in runs:
+        row = {"run": index, "name": raw.get("name"), "seed": raw.get("seed")}
+        metrics = metric_rows.get(index, {})
+        failure = metrics.pop("failure", None)
+        row.update({"outcome": metrics.pop("outcome", None), "bounded": metrics.pop("bounded", None),
+                    "diverged_at": metrics.pop("diverged_at", None), "error": errors.get(index) or failure})
+        row.update(metrics)
+        if measure is not None and index in results:
+            row.update(measure(results[index]))
+        rows.append(row)
+    return rows
+
+
+class RunEvaluator:
+    """Runs lists of scenarios on a Dask cluster, one task per chunk; a context manager that
+    starts the cluster (:func:`fuzzyftc.campaigns.run.dask_client`) once for every batch.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of an existing Dask scheduler; default: an embedded LocalCluster.
+    workers : int, optional
+        LocalCluster: worker processes (default: one per core); scheduler: wait for this many.
+    chunk : int
+        Runs per task.
+    modules : tuple of str
+        Modules or ``.py`` files that register plants or controllers, imported on every worker.
+    client : distributed.Client, optional
+        A client to use instead of starting one (it is not closed).
+    """
+
+    def __init__(self, *, scheduler: str | None = None, workers: int | None = None, chunk: int = DEFAULT_CHUNK,
+                 modules: tuple[str, ...] = (), client=None):
+        if chunk < 1:
+            raise ValueError(f"chunk = {chunk}: must be >= 1")
+        self.scheduler, self.workers, self.chunk, self.modules = scheduler, workers, chunk, tuple(modules)
+        self.client = client
+        self._stack = ExitStack()
+        self.simulated = 0  # runs this evaluator has sent to the engine
+
+    def __enter__(self) -> "RunEvaluator":
+        if self.client is None:
+            from .run import dask_client
+
+            self.client = self._stack.enter_context(dask_client(self.scheduler, self.workers))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stack.close()
+
+    @property
+    def dashboard(self) -> str | None:
+        return getattr(self.client, "dashboard_link", None)
+
+    def evaluate(self, raws: Sequence[dict], measure: Callable[[Any], dict] | None = None) -> "pd.DataFrame":
+        """One row per raw scenario of ``raws``, in their order (see the module docstring)."""
+        import pandas as pd
+
+        if self.client is None:
+            raise RuntimeError("RunEvaluator: use it in a with block (it starts the cluster)")
+        indexed = list(enumerate(raws))
+        chunks = [indexed[j:j + self.chunk] for j in range(0, len(indexed), self.chunk)]
+        futures = [self.client.submit(simulate_runs, chunk, self.modules, measure, pure=False) for chunk in chunks]
+        rows = [row for future in futures for row in future.result()]
+        self.simulated += len(rows)
+        return pd.DataFrame(rows)

@@ -1,0 +1,130 @@
+"""``fuzzyftc tune FILE --out DIR``: tune a controller's parameters on Dask, stored in Optuna.
+
+Exit codes: 2 bad input (the tuning file, a study of another problem in the storage, an unusable
+``--out``), 1 a batch that failed on the cluster, 130 interrupted (the trials told so far are in
+the storage; ``--resume`` continues).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+console = Console()
+errors = Console(stderr=True)
+
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def _fail(message: str, code: int = EXIT_BAD_INPUT):
+    errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+def trial_progress(console: Console):
+    """A Rich progress bar of trials with the best value so far and the runs per second."""
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("trials"),
+                    TextColumn("best {task.fields[best]}"), TextColumn("{task.fields[rate]}"),
+                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console)
+
+
+def prepare_folder(out: Path) -> None:
+    """Create ``out`` (marked as fuzzyftc's) or check it is one fuzzyftc wrote."""
+    from ..outputs import MARKER, check_output_folder
+
+    check_output_folder(out)
+    out.mkdir(parents=True, exist_ok=True)
+    marker = out / MARKER
+    if not marker.exists():
+        marker.write_text("written by fuzzyftc; it may replace this folder\n")
+
+
+def tune(
+    file: Annotated[Path, typer.Argument(help="The tuning file (TOML with a [tune] table)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for tuning.db, best.toml, trials.csv")] = Path("out/tune"),
+    storage: Annotated[Optional[str], typer.Option(help="An Optuna database URL (e.g. postgresql://host/db); "
+                                                        "default: sqlite DIR/tuning.db")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the study stored for this file: the trial "
+                                                          "count goes on")] = False,
+    trials: Annotated[Optional[int], typer.Option(min=1, help="Completed trials to reach (default: the file's "
+                                                              "tune.trials)")] = None,
+    scheduler: Annotated[Optional[str], typer.Option(help="Address of an existing Dask scheduler; default: a "
+                                                          "local cluster")] = None,
+    workers: Annotated[Optional[int], typer.Option(min=1, help="Local cluster: worker processes (default: one "
+                                                               "per core)")] = None,
+    module: Annotated[Optional[list[str]], typer.Option(
+        "--module", "--plant-module", help="A module or .py file that registers plants or controllers")] = None,
+):
+    """Tune the parameters a tuning file names; write DIR/best.toml (runs with `fuzzyftc run`)."""
+    from ..campaigns import RunEvaluator
+    from ..campaigns.run import import_modules
+    from ..scenarios import ScenarioError
+    from .files import load_problem, write_outputs
+    from .tuner import run_tuning, storage_url, trial_runs
+
+    modules = tuple(str(Path(m).resolve()) if m.endswith(".py") else m for m in module or [])
+    try:
+        import_modules(modules)
+    except Exception as exc:  # a user's module: report what it raised
+        _fail(f"--module: importing it failed: {type(exc).__name__}: {exc}")
+    try:
+        problem, spec = load_problem(file, modules)
+        prepare_folder(out)
+    except ScenarioError as exc:
+        _fail(str(exc))
+    target = trials or spec.trials
+    url = storage_url(storage or str(out / "tuning.db"))
+    console.print(f"[bold]{escape(problem.name)}[/]: {len(problem.parameters)} parameters, "
+                  f"{len(problem.runs)} runs per candidate, sampler {spec.sampler}, batches of {spec.batch}; "
+                  f"objectives: {escape(', '.join(problem.objective_labels))}", highlight=False)
+    bar = trial_progress(console)
+    task = bar.add_task("tuning", total=target, best="-", rate="")
+
+    def on_start(done, stale):
+        if done or stale:
+            console.print(f"resuming: {done} trials done" + (f", {stale} left running by the stop marked failed"
+                                                            if stale else ""), highlight=False)
+        bar.update(task, completed=done)
+        bar.start()
+
+    def on_batch(report):
+        best = "-" if report.best is None else ", ".join(f"{v:.5g}" for v in report.best)
+        rate = f"{report.runs / max(bar.tasks[0].elapsed or 1e-9, 1e-9):,.0f} runs/s"
+        bar.update(task, completed=report.completed, best=best, rate=rate)
+
+    try:
+        with RunEvaluator(scheduler=scheduler, workers=workers, chunk=spec.chunk, modules=modules) as evaluator:
+            study = run_tuning(problem, url, evaluator, target, resume=resume, on_start=on_start, on_batch=on_batch)
+        bar.stop()
+        best = write_outputs(problem, study, out)
+    except ScenarioError as exc:
+        bar.stop()
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        bar.stop()
+        _fail(f"interrupted; the trials told so far are stored: continue with fuzzyftc tune {file} --out {out} "
+              "--resume", EXIT_INTERRUPTED)
+    except Exception as exc:  # the cluster: a task that failed
+        bar.stop()
+        _fail(f"a batch failed: {type(exc).__name__}: {exc}; the trials told so far are stored, continue with "
+              "--resume", EXIT_FAILED)
+    from .files import trials_frame
+    from .tuner import select_trial
+
+    chosen = select_trial(study)
+    console.print(f"{len(trials_frame(study))} trials ({trial_runs(study):,} simulated runs in the completed ones); "
+                  f"chosen trial {chosen.number}: "
+                  + ", ".join(f"{label} = {v:.6g}" for label, v in zip(problem.objective_labels, chosen.values)),
+                  highlight=False)
+    for key, value in chosen.params.items():
+        console.print(f"  {key} = {value!r}", highlight=False)
+    console.print(f"best scenario: {best}  (fuzzyftc run {best})", highlight=False)

@@ -1,0 +1,173 @@
+"""A tuning problem: the runs a candidate is scored on, its parameters, and how runs become objectives.
+
+A candidate is a mapping ``{key: value}`` of the tuned parameters; its runs are the problem's
+training runs (raw scenario mappings) with those values applied as overrides
+(:func:`fuzzyftc.scenarios.loader.apply_overrides`). Its score is computed from the runs' metric
+rows (:func:`score_rows`): per run, the weighted sum of each objective's terms; over the runs, the
+objective's statistic; a run that diverged, raised, or whose value is not finite counts as
+``failure``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
+from .spec import Objective, Parameter, TuneOptions, TuningError, digest, statistic
+
+
+def available_metrics(scenario) -> set[str]:
+    """The metric columns (``y1.rmse``, ``u1.energy``, ...) a run of ``scenario`` reports, known
+    from its plant, controller and faults without running it."""
+    from ..controllers import get_controller
+    from ..metrics import metrics_dict, new_accumulators
+    from ..plants import get_plant
+
+    plant = get_plant(scenario.plant.name)
+    controller = get_controller(scenario.controller.kind)
+    outputs, inputs = new_accumulators(plant.q)
+    finals = {name: np.zeros(plant.q) for name in controller.final_metrics}
+    m = metrics_dict(scenario, plant, outputs, inputs, 2, None, finals)
+    return {f"{name}.{key}" for group in ("outputs", "inputs") for name, values in m[group].items() for key in values}
+
+
+def metric_columns(metric: str, columns) -> list[str]:
+    """The columns a term's metric reads: the column itself, or that metric of every output or input."""
+    if metric in columns:
+        return [metric]
+    return sorted(c for c in columns if "." in c and c.split(".", 1)[1] == metric)
+
+
+def run_values(rows, objective: Objective, failure: float) -> np.ndarray:
+    """The objective's value for each run (row) of ``rows``: ``failure`` where the run did not
+    complete or the value is not finite."""
+    total = np.zeros(len(rows))
+    for term in objective.all_terms:
+        columns = metric_columns(term.metric, rows.columns)
+        if not columns:
+            raise TuningError(f"metric {term.metric!r}: not a metric of these runs; they have: "
+                              f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}")
+        values = rows[columns].apply(lambda c: c.astype(float)).to_numpy(dtype=float)
+        combined = {"max": np.max, "mean": np.mean, "sum": np.sum}[objective.across](values, axis=1)
+        with np.errstate(all="ignore"):
+            total = total + term.weight * combined ** term.power
+    completed = (rows["outcome"] == "completed").to_numpy()
+    return np.where(completed & np.isfinite(total), total, failure)
+
+
+def score_rows(rows, options: TuneOptions) -> tuple[list[float], dict[str, Any]]:
+    """``(objective values, attributes)`` of one candidate from its runs' rows: the values in the
+    order of ``options.objectives``; the attributes hold every objective and monitor by label,
+    the number of runs and of failed runs (diverged or raised)."""
+    values, attrs = [], {}
+    for j, objective in enumerate([*options.objectives, *options.monitors]):
+        value = statistic(run_values(rows, objective, options.failure), objective.statistic)
+        attrs[objective.label] = value
+        if j < len(options.objectives):
+            values.append(value)
+    attrs["runs"] = int(len(rows))
+    attrs["failed_runs"] = int((rows["outcome"] != "completed").sum())
+    return values, attrs
+
+
+@dataclass
+class TuningProblem:
+    """What a tuning run searches and how a candidate is scored.
+
+    Parameters
+    ----------
+    name : str
+        The Optuna study name.
+    base : dict
+        The raw scenario a best candidate is written from (``best.toml``): the base with the
+        shared overrides.
+    runs : list of dict
+        The training runs, raw scenario mappings with their ``name`` and ``seed``.
+    parameters : list of Parameter
+        The tuned keys and their ranges.
+    options : TuneOptions
+        Sampler, batch, objectives, monitors, failure value.
+    modules : tuple of str
+        Modules that register plants or controllers (imported on the workers).
+    measure : callable, optional
+        A module-level ``measure(result) -> dict`` run on each full trajectory on the workers
+        (the claims study); default: metrics only.
+    score : callable, optional
+        ``score(rows) -> (values, attributes)`` in place of :func:`score_rows`.
+    """
+
+    name: str
+    base: dict
+    runs: list[dict]
+    parameters: list[Parameter]
+    options: TuneOptions
+    modules: tuple[str, ...] = ()
+    measure: Callable | None = None
+    score: Callable | None = None
+    identity_extra: dict = field(default_factory=dict)
+
+    @property
+    def directions(self) -> list[str]:
+        return [o.direction for o in self.options.objectives]
+
+    @property
+    def objective_labels(self) -> list[str]:
+        return [o.label for o in self.options.objectives]
+
+    def identity(self) -> dict:
+        """Everything a trial's value depends on (not the number of trials): a resumed tuning run
+        must match it."""
+        return {"runs": self.runs, "parameters": [p.model_dump(mode="json") for p in self.parameters],
+                "options": self.options.model_dump(mode="json"), "modules": list(self.modules),
+                "measure": getattr(self.measure, "__qualname__", None), **self.identity_extra}
+
+    @property
+    def hash(self) -> str:
+        return digest(self.identity())
+
+    def candidate_runs(self, params: dict) -> list[dict]:
+        """The training runs with the candidate's values applied."""
+        return [apply_overrides(copy.deepcopy(raw), dict(params), raw.get("name", "run")) for raw in self.runs]
+
+    def candidate_scenario(self, params: dict, name: str | None = None):
+        """The base scenario with the candidate's values, validated (what ``best.toml`` holds)."""
+        raw = apply_overrides(copy.deepcopy(self.base), dict(params), "best candidate")
+        if name:
+            raw["name"] = name
+        return validate_scenario(raw, "best candidate")
+
+    def scores(self, rows) -> tuple[list[float], dict]:
+        return (self.score or (lambda r: score_rows(r, self.options)))(rows)
+
+    def check(self) -> None:
+        """Refuse, before any run, a parameter key or metric the training scenarios do not have:
+        each training run is validated with every parameter in the middle of its range, and each
+        objective's metrics are looked up in what that run reports."""
+        middle = {p.key: p.from_unit(0.5) for p in self.parameters}
+        for raw in self.runs:
+            label = str(raw.get("name", "run"))
+            try:
+                scenario = validate_scenario(apply_overrides(copy.deepcopy(raw), dict(middle), label), label)
+            except ScenarioError as exc:
+                raise TuningError(str(exc)) from None
+            if self.score is not None:
+                continue
+            names = available_metrics(scenario)
+            for objective in [*self.options.objectives, *self.options.monitors]:
+                for term in objective.all_terms:
+                    if not metric_columns(term.metric, names):
+                        suffixes = sorted({n.split(".", 1)[1] for n in names})
+                        raise TuningError(f"{label}: objective {objective.label!r}: metric {term.metric!r} is not "
+                                          f"reported by this run; it reports {', '.join(sorted(names))} "
+                                          f"(or without prefix: {', '.join(suffixes)})")
+        if not self.runs:
+            raise TuningError(f"{self.name}: no training runs")
+
+
+def is_finite(value) -> bool:
+    return value is not None and isinstance(value, (int, float)) and math.isfinite(value)

@@ -1,0 +1,319 @@
+"""The tuning file: which parameters, within which bounds, against which objectives, over which runs.
+
+A tuning file is TOML with one ``[tune]`` table::
+
+    [tune]
+    base = "paper-case3"            # a preset or a scenario file (relative to the tuning file)
+    set = { "actuator.limit" = 50.0, "controller.kind" = "pid" }   # shared by every run
+    sampler = "tpe"                 # tpe, cmaes, nsga2, pso (nevergrad), random
+    trials = 200                    # candidates evaluated in all
+    batch = 8                       # candidates asked at once and run as one batch on Dask
+    seed = 1
+
+    [[tune.parameters]]
+    key = "controller.kp"           # a dotted scenario key, as for `fuzzyftc run --set`
+    low = 1.0
+    high = 500.0
+    log = true                      # sample log(kp) uniformly: for gains spanning decades
+
+    [[tune.objectives]]
+    metric = "rmse"                 # the worst output's rmse of each run (or y1.rmse: one column)
+    statistic = "mean"              # over the runs: mean, median, max, min, std or p95 (any pNN)
+
+    [[tune.scenarios]]              # the runs each candidate is scored on (default: the base)
+    name = "bias-3"
+    set = { "faults.0.value" = 3.0 }
+    seeds = [1, 2, 3]
+
+An objective's value for one run is ``sum_j weight_j m_j^power_j`` over its terms (``metric``
+alone is one term of weight 1 and power 1); a metric without an output prefix (``rmse``,
+``energy``) is combined over the outputs or inputs by ``across`` (default ``max``: the worst).
+A run that diverged, raised, or whose value is not finite (a ``recovery_time`` of ``inf``) takes
+the value ``failure`` (default 1e6), so that the optimiser sees it as bad and goes on. Validated
+once at the boundary (pydantic) with messages naming the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..campaigns.spec import CampaignError
+from ..config_types import Real
+
+SAMPLERS = ("tpe", "cmaes", "nsga2", "pso", "random")
+SINGLE_OBJECTIVE_SAMPLERS = ("cmaes", "pso")
+STATISTIC = re.compile(r"^(mean|median|max|min|std|p(\d{1,2}(\.\d+)?))$")
+DEFAULT_FAILURE = 1e6
+
+
+class TuningError(CampaignError):
+    """A tuning or study file that cannot be read, or a tuning run that cannot continue; the
+    message names the key (a :class:`~fuzzyftc.ScenarioError`, so exit code 2 on the command line)."""
+
+
+class Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class Parameter(Table):
+    """One ``[[tune.parameters]]`` entry: a scenario key and the range it is searched in."""
+
+    key: str = Field(min_length=1, description="a dotted scenario key (controller.kp, controller.K.0, ...)")
+    type: Literal["float", "int", "choice"] = Field("float", description="float, int, or choice of values")
+    low: Real | None = Field(None, description="lower bound (float, int)")
+    high: Real | None = Field(None, description="upper bound (float, int)")
+    log: bool = Field(False, description="search log(value) uniformly (float, int; needs low > 0)")
+    values: list[Any] | None = Field(None, description="choice: the values")
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.type == "choice":
+            if not self.values:
+                raise ValueError(f"{self.key}: a choice needs a non-empty 'values'")
+            if self.low is not None or self.high is not None or self.log:
+                raise ValueError(f"{self.key}: a choice takes 'values' only, not low, high or log")
+            if any(not isinstance(v, (str, int, float, bool)) for v in self.values):
+                raise ValueError(f"{self.key}: choice values must be numbers, strings or booleans")
+            return self
+        if self.values is not None:
+            raise ValueError(f"{self.key}: 'values' is for type = 'choice'; a {self.type} takes low and high")
+        if self.low is None or self.high is None:
+            raise ValueError(f"{self.key}: a {self.type} parameter needs 'low' and 'high'")
+        if not self.low < self.high:
+            raise ValueError(f"{self.key}: low = {self.low:g} must be < high = {self.high:g}")
+        if self.log and not self.low > 0:
+            raise ValueError(f"{self.key}: log = true needs low > 0, got {self.low:g}")
+        if self.type == "int" and not (float(self.low).is_integer() and float(self.high).is_integer()):
+            raise ValueError(f"{self.key}: an int parameter needs integer bounds, got {self.low:g} and {self.high:g}")
+        return self
+
+    def from_unit(self, u: float):
+        """The value at ``u`` in [0, 1] of the search space (linear, or logarithmic with ``log``)."""
+        u = min(max(float(u), 0.0), 1.0)
+        if self.type == "choice":
+            return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
+        if self.log:
+            value = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
+        else:
+            value = self.low + u * (self.high - self.low)
+        if self.type == "int":
+            return int(min(max(round(value), self.low), self.high))
+        return min(max(value, self.low), self.high)
+
+    def to_unit(self, value) -> float:
+        """The inverse of :meth:`from_unit` (a choice maps to the middle of its interval)."""
+        if self.type == "choice":
+            return (self.values.index(value) + 0.5) / len(self.values)
+        if self.log:
+            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
+        return (value - self.low) / (self.high - self.low)
+
+
+class Term(Table):
+    """One term ``weight * metric^power`` of an objective."""
+
+    metric: str = Field(min_length=1, description="a metric: y1.rmse (one column) or rmse (combined over outputs)")
+    weight: Real = Field(1.0, description="its weight")
+    power: Real = Field(1.0, description="its power")
+
+
+class Objective(Table):
+    """One ``[[tune.objectives]]`` entry (or a ``monitors`` entry: computed and recorded, not optimised)."""
+
+    name: str | None = Field(None, description="its name in tables (default: the metric and statistic)")
+    metric: str | None = Field(None, description="a metric: y1.rmse (one column) or rmse (over outputs, see across)")
+    terms: list[Term] | None = Field(None, description="or a weighted sum of metrics, weight * metric^power")
+    statistic: str = Field("mean", description="over the runs: mean, median, max, min, std or pNN (a percentile)")
+    across: Literal["max", "mean", "sum"] = Field("max", description="how a metric without an output prefix combines "
+                                                                     "the outputs (or inputs): the worst, mean or sum")
+    direction: Literal["minimize", "maximize"] = Field("minimize", description="minimize or maximize")
+
+    @model_validator(mode="after")
+    def _one_way(self):
+        if (self.metric is None) == (self.terms is None):
+            raise ValueError("give 'metric' or 'terms' (a list of {metric, weight, power}), not both")
+        if self.terms is not None and not self.terms:
+            raise ValueError("'terms' is empty")
+        if not STATISTIC.match(self.statistic) or (self.statistic.startswith("p") and float(self.statistic[1:]) > 100):
+            raise ValueError(f"statistic = {self.statistic!r}: allowed: mean, median, max, min, std, or pNN "
+                             "with NN a percentile from 0 to 100 (p95)")
+        return self
+
+    @property
+    def all_terms(self) -> list[Term]:
+        return list(self.terms) if self.terms is not None else [Term(metric=self.metric)]
+
+    @property
+    def label(self) -> str:
+        if self.name:
+            return self.name
+        body = " + ".join(_term_label(t) for t in self.all_terms)
+        return f"{self.statistic}({body})"
+
+
+def _term_label(term: Term) -> str:
+    text = term.metric if term.power == 1 else f"{term.metric}^{term.power:g}"
+    return text if term.weight == 1 else f"{term.weight:g} {text}"
+
+
+class ScenarioSet(Table):
+    """One ``[[tune.scenarios]]`` entry: overrides of the base and the seeds to run them with."""
+
+    name: str = Field(min_length=1, description="its name")
+    set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base scenario")
+    seeds: list[int] | None = Field(None, description="seeds of its runs (default: the base scenario's seed)")
+
+    @model_validator(mode="after")
+    def _seeds(self):
+        if self.seeds is not None and (not self.seeds or any(s < 0 for s in self.seeds)):
+            raise ValueError(f"{self.name}: seeds = {self.seeds}: give a non-empty list of integers >= 0")
+        if self.seeds is not None and len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"{self.name}: seeds = {self.seeds}: a seed is given twice")
+        return self
+
+
+class TuneOptions(Table):
+    """What the search does: sampler, budget, batching, seed (shared by tuning and study files)."""
+
+    sampler: Literal[SAMPLERS] = Field("tpe", description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
+                                                          "pso (particle swarm, nevergrad; one objective) or random")
+    batch: int = Field(8, ge=1, le=1024, description="candidates asked at once and evaluated as one batch, 1 to 1024")
+    population: int | None = Field(None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso "
+                                                                      "(default: the library's)")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the sampler, 0 to 2^32 - 1")
+    chunk: int = Field(16, ge=1, description="runs per Dask task, >= 1")
+    failure: Real = Field(DEFAULT_FAILURE, description="the value of a run that diverged, raised or has a "
+                                                       "non-finite metric")
+    objectives: list[Objective] = Field(min_length=1, description="what is optimised (two or more: a Pareto front)")
+    monitors: list[Objective] = Field(default_factory=list, description="computed and recorded per candidate, "
+                                                                        "not optimised")
+
+    @model_validator(mode="after")
+    def _sampler_fits(self):
+        if self.sampler in SINGLE_OBJECTIVE_SAMPLERS and len(self.objectives) != 1:
+            raise ValueError(f"sampler = {self.sampler!r} optimises one objective; {len(self.objectives)} are "
+                             "given (use nsga2 or tpe for a Pareto front)")
+        labels = [o.label for o in [*self.objectives, *self.monitors]]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"objectives and monitors need distinct names; got {labels}")
+        return self
+
+
+class TuneSection(TuneOptions):
+    """The ``[tune]`` table."""
+
+    name: str = Field("tune", min_length=1, description="the tuning run's name (its Optuna study name)")
+    description: str = Field("", description="one line about it")
+    base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the tuning file)")
+    set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
+    trials: int = Field(ge=1, le=1_000_000, description="candidates to evaluate in all, 1 to 1,000,000")
+    parameters: list[Parameter] = Field(min_length=1, description="the parameters to tune")
+    scenarios: list[ScenarioSet] = Field(default_factory=list, description="the runs a candidate is scored on "
+                                                                           "(default: the base alone)")
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        keys = [p.key for p in self.parameters]
+        for key in keys:
+            if keys.count(key) > 1:
+                raise ValueError(f"parameter {key!r} is given twice")
+            if key in self.set:
+                raise ValueError(f"parameter {key!r} is also in tune.set; tune it or fix it, not both")
+        names = [s.name for s in self.scenarios]
+        if len(set(names)) != len(names):
+            raise ValueError(f"tune.scenarios: names must be distinct, got {names}")
+        return self
+
+
+class TuneFile(Table):
+    tune: TuneSection
+
+
+# -- errors naming the key -------------------------------------------------------------------------
+def _field_model(model: type[BaseModel] | None, part) -> type[BaseModel] | None:
+    """The model of field ``part`` of ``model`` (through ``list[...]`` and ``... | None``)."""
+    if model is None or isinstance(part, int):
+        return model
+    field = model.model_fields.get(part)
+    if field is None:
+        return None
+    stack = [field.annotation]
+    while stack:
+        annotation = stack.pop()
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            return annotation
+        stack.extend(getattr(annotation, "__args__", ()))
+    return None
+
+
+def format_errors(label: str, exc: ValidationError, root: type[BaseModel]) -> str:
+    """One line per problem, naming the key, the value and what is allowed."""
+    from ..scenarios.loader import _clip_value, _format_location
+
+    lines = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        where = _format_location(loc)
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            model = root
+            for part in loc[:-1]:
+                model = _field_model(model, part)
+            allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
+            lines.append(f"{label}: unknown key {where!r}{allowed}")
+        elif err["type"] == "missing":
+            lines.append(f"{label}: {where}: required key missing")
+        elif not loc or isinstance(err.get("input"), dict):
+            lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
+        else:
+            lines.append(f"{label}: {where} = {_clip_value(err.get('input'))}: {msg}")
+    return "\n".join(lines)
+
+
+def read_toml_file(path: str | Path, what: str) -> dict:
+    """The mapping of a TOML file, or a one-line :class:`TuningError`."""
+    from ..scenarios import ScenarioError
+    from ..scenarios.loader import parse_toml, read_text_file
+
+    path = Path(path)
+    try:
+        if not path.is_file():
+            raise TuningError(f"{path}: no such {what} file")
+        return parse_toml(read_text_file(path, what), str(path))
+    except TuningError:
+        raise
+    except ScenarioError as exc:
+        raise TuningError(str(exc)) from None
+
+
+def validate(model: type[BaseModel], raw: dict, label: str):
+    try:
+        return model.model_validate(raw)
+    except ValidationError as exc:
+        raise TuningError(format_errors(label, exc, model)) from None
+
+
+def read_tune_file(path: str | Path) -> tuple[TuneSection, Path]:
+    """Read and validate a tuning file; returns the section and the file's folder."""
+    raw = read_toml_file(path, "tuning")
+    return validate(TuneFile, raw, str(path)).tune, Path(path).parent
+
+
+def digest(value) -> str:
+    """SHA-256 of a JSON-able value (sorted keys): what identifies a tuning problem."""
+    return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def statistic(values: np.ndarray, name: str) -> float:
+    """``name`` (mean, median, max, min, std, pNN) of ``values``."""
+    if name.startswith("p"):
+        return float(np.percentile(values, float(name[1:])))
+    return float({"mean": np.mean, "median": np.median, "max": np.max, "min": np.min, "std": np.std}[name](values))
