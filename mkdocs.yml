@@ -44,10 +44,12 @@ nav:
       - A campaign: tutorials/campaign.md
       - The explorer: tutorials/explorer.md
       - Exporting C: tutorials/export-c.md
+      - Tuning and a study: tutorials/study.md
   - Notes:
       - Reproduction: reproduction.md
       - Controllers: controllers.md
       - Campaigns: campaigns.md
+      - Comparative studies: study.md
       - The explorer: explorer.md
       - The controller as C: export_c.md
       - Performance: performance.md
@@ -60,4 +62,5 @@ nav:
       - Faults: api/faults.md
       - Metrics: api/metrics.md
       - Campaigns: api/campaigns.md
+      - Tuning and studies: api/tuning.md
       - Export to C: api/export.md

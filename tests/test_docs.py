@@ -89,14 +89,15 @@ def test_the_site_builds_without_a_warning(tmp_path):
     assert done.returncode == 0, done.stderr[-4000:]
     assert (tmp_path / "site" / "index.html").is_file()
     index = (tmp_path / "site" / "index.html").read_text()
-    for tutorial in ("reproduce", "own-plant", "own-fault", "own-controller", "campaign", "explorer", "export-c"):
+    for tutorial in ("reproduce", "own-plant", "own-fault", "own-controller", "campaign", "explorer", "export-c", "study"):
         assert f"tutorials/{tutorial}/" in index, tutorial  # the start page links every tutorial
     pages = list((tmp_path / "site").rglob("index.html"))
     print(f"{len(pages)} pages")
 
 
 PUBLIC_MODULES = ("fuzzyftc", "fuzzyftc.scenarios", "fuzzyftc.simulation", "fuzzyftc.plants", "fuzzyftc.controllers",
-                  "fuzzyftc.faults", "fuzzyftc.campaigns", "fuzzyftc.export", "fuzzyftc.explore")
+                  "fuzzyftc.faults", "fuzzyftc.campaigns", "fuzzyftc.export", "fuzzyftc.explore",
+                  "fuzzyftc.tuning", "fuzzyftc.study")
 
 
 def public_names():

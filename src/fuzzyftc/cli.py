@@ -231,6 +231,9 @@ register_explore(app)
 from .tuning.command import tune  # noqa: E402  (fuzzyftc.tuning: Optuna and nevergrad on Dask)
 
 app.command("tune")(tune)
+from .study.command import study  # noqa: E402  (fuzzyftc.study: tuned fairly, tested on held-out faults)
+
+app.command("study")(study)
 
 
 def main():

@@ -124,6 +124,7 @@ class RunEvaluator:
 
     @property
     def dashboard(self) -> str | None:
+        """The Dask dashboard's address, or None."""
         return getattr(self.client, "dashboard_link", None)
 
     def evaluate(self, raws: Sequence[dict], measure: Callable[[Any], dict] | None = None) -> "pd.DataFrame":

@@ -78,7 +78,23 @@ def _recovery(claimed):
     return evaluate
 
 
+_IDEAL_CACHE: dict = {}  # scenario without its controller -> ideal command (a tuner evaluates many gains)
+_IDEAL_CACHE_SIZE = 16
+
+
 def ideal_command(result) -> np.ndarray | None:
+    """The command that tracks ``y_d`` exactly (see :func:`inverse_dynamics_command`), computed once
+    per scenario without its controller: it does not depend on the controller, and the claims study
+    evaluates thousands of gains on the same three cases."""
+    key = result.scenario.model_dump_json(exclude={"controller", "name", "description"})
+    if key not in _IDEAL_CACHE:
+        if len(_IDEAL_CACHE) >= _IDEAL_CACHE_SIZE:
+            _IDEAL_CACHE.pop(next(iter(_IDEAL_CACHE)))
+        _IDEAL_CACHE[key] = inverse_dynamics_command(result)
+    return _IDEAL_CACHE[key]
+
+
+def inverse_dynamics_command(result) -> np.ndarray | None:
     """The command that tracks ``y_d`` exactly: inverse dynamics along the reference, through the faults.
 
     With ``x = x_d`` (the reference and its derivatives), ``f_i`` affine in ``u_i`` and the

@@ -202,6 +202,12 @@ T = {sc.sim.T:g} s, dt = {sc.sim.dt:g} s, mode {escape(sc.sim.mode)}.</p>
 <h2 id="gains">Choosing K and Q (A2)</h2>
 {_sweep_section(out, summary['sweep'])}
 
+<h2 id="studies">Tuned: the claims and the baselines</h2>
+<p>These runs use untuned gains the paper never gave. Whether any DAFFTTC gains meet the claims above
+(<code>fuzzyftc study studies/claims.toml --out DIR</code>), and how DAFFTTC ranks against tuned baselines on faults
+none was tuned on (<code>fuzzyftc study studies/default.toml --out DIR</code>): the measured results are in
+<code>docs/study.md</code> (the documentation's "Comparative studies" page).</p>
+
 <h2 id="register">Ambiguity register</h2>
 {_register_table(summary['alternatives'])}
 

@@ -113,10 +113,12 @@ class TuningProblem:
 
     @property
     def directions(self) -> list[str]:
+        """``minimize`` or ``maximize`` per objective."""
         return [o.direction for o in self.options.objectives]
 
     @property
     def objective_labels(self) -> list[str]:
+        """The objectives' names, in order."""
         return [o.label for o in self.options.objectives]
 
     def identity(self) -> dict:
@@ -128,6 +130,7 @@ class TuningProblem:
 
     @property
     def hash(self) -> str:
+        """SHA-256 of :meth:`identity`: what a stored study is checked against."""
         return digest(self.identity())
 
     def candidate_runs(self, params: dict) -> list[dict]:
@@ -142,6 +145,7 @@ class TuningProblem:
         return validate_scenario(raw, "best candidate")
 
     def scores(self, rows) -> tuple[list[float], dict]:
+        """``(objective values, attributes)`` of one candidate from its runs' rows."""
         return (self.score or (lambda r: score_rows(r, self.options)))(rows)
 
     def check(self) -> None:

@@ -149,10 +149,12 @@ class Objective(Table):
 
     @property
     def all_terms(self) -> list[Term]:
+        """Its terms (``metric`` alone: one term of weight and power 1)."""
         return list(self.terms) if self.terms is not None else [Term(metric=self.metric)]
 
     @property
     def label(self) -> str:
+        """Its name in tables: ``name``, or the statistic of its terms (``mean(y1.rmse)``)."""
         if self.name:
             return self.name
         body = " + ".join(_term_label(t) for t in self.all_terms)

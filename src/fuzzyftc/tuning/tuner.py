@@ -71,6 +71,7 @@ def open_study(problem: TuningProblem, storage: str, resume: bool, sampler_seed:
 
 
 def completed_trials(study) -> list:
+    """The study's completed trials (not the failed or running ones)."""
     from optuna.trial import TrialState
 
     return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))

@@ -1,0 +1,24 @@
+"""Comparative studies: controllers tuned with the same budget on a training set of faults, tested on
+faults they never saw, ranked with bootstrap intervals, and a verdict written from the tables.
+
+::
+
+    from fuzzyftc.campaigns import RunEvaluator
+    from fuzzyftc.study import plan_study, read_study_file, run_study, write_study
+    plan = plan_study(read_study_file("studies/default.toml"), Path("studies"), "default")
+    with RunEvaluator(workers=2) as evaluator:
+        result = run_study(plan, "sqlite:///study.db", evaluator)
+    write_study(result, Path("out/study"), wall_seconds=0.0)
+
+The modules: :mod:`.spec` (the study file), :mod:`.run` (tuning and testing), :mod:`.stats`
+(tables, intervals, verdict), :mod:`.figures`, :mod:`.report` (the folder and ``report.html``),
+:mod:`.claims` (the paper's-claims study), :mod:`.command` (``fuzzyftc study``).
+"""
+
+from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
+from .report import write_study
+from .spec import StudySection, read_study_file
+from .stats import bootstrap_mean, paired_ratio, ranking, verdict
+
+__all__ = ["StudyPlan", "StudyResult", "StudySection", "bootstrap_mean", "paired_ratio", "plan_study",
+           "ranking", "read_study_file", "run_study", "scenario_identity", "verdict", "write_study"]

@@ -1,0 +1,125 @@
+"""The study file: controllers and what each may tune, one budget, a training and a held-out test set.
+
+A study file is TOML with one ``[study]`` table; its search options are those of a tuning file
+(:class:`fuzzyftc.tuning.TuneOptions`: sampler, batch, seed, objectives, monitors)::
+
+    [study]
+    name = "default"
+    base = "paper-case3"                 # a preset or a scenario file (relative to the study file)
+    set = { "actuator.limit" = 50.0 }    # shared by every run of every controller
+    budget = 2400                        # simulated runs of tuning, the same for every controller
+    sampler = "tpe"
+    quick = { budget = 48, seeds = 1 }   # --quick: a smaller budget, the first seed of each set
+
+    [[study.objectives]]
+    metric = "rmse"                      # what tuning minimises over the training runs
+
+    [[study.controllers]]
+    name = "pid"
+    set = { "controller.kind" = "pid" }
+    parameters = [{ key = "controller.kp", low = 1.0, high = 1000.0, log = true }]
+
+    [[study.train]]                      # scenario sets, as tune.scenarios
+    name = "bias-2"
+    set = { "faults.0.value" = 2.0 }
+    seeds = [1, 2]
+
+    [[study.test]]                       # held out: no run may equal a training run
+    name = "bias-5"
+    set = { "faults.0.value" = 5.0 }
+    seeds = [11, 12]
+    family = "bias"                      # the figures' panels: one per family
+    magnitude = 5.0                      # the figures' x axis
+
+Every controller is tuned for ``budget // (training runs)`` trials, so each receives exactly the
+same number of simulated runs; each is then evaluated once on every test run.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import Field, model_validator
+
+from ..tuning.spec import Parameter, ScenarioSet, Table, TuneOptions, read_toml_file, validate
+
+
+class ControllerEntry(Table):
+    """One ``[[study.controllers]]`` entry: a name, its overrides, its tuned parameters."""
+
+    name: str = Field(min_length=1, description="its name in tables and figures")
+    set: dict[str, Any] = Field(default_factory=dict, description="overrides that make this controller "
+                                                                  "(controller.kind and fixed values)")
+    parameters: list[Parameter] = Field(min_length=1, description="the parameters tuning may change")
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        keys = [p.key for p in self.parameters]
+        for key in keys:
+            if keys.count(key) > 1:
+                raise ValueError(f"{self.name}: parameter {key!r} is given twice")
+            if key in self.set:
+                raise ValueError(f"{self.name}: parameter {key!r} is also in set; tune it or fix it, not both")
+        return self
+
+
+class TestSet(ScenarioSet):
+    """One ``[[study.test]]`` entry: a scenario set with its family and fault magnitude."""
+
+    family: str = Field("test", min_length=1, description="what it varies (bias, noise, ...): one figure panel each")
+    magnitude: float | None = Field(None, description="the fault magnitude (the figures' x axis)")
+
+
+class Quick(Table):
+    """``quick``: what ``--quick`` changes, for a run of a minute."""
+
+    budget: int = Field(ge=1, description="the tuning budget of a quick run")
+    seeds: int | None = Field(None, ge=1, description="keep the first N seeds of every set")
+    test: int | None = Field(None, ge=1, description="keep the first N test sets")
+
+
+class StudySection(TuneOptions):
+    """The ``[study]`` table."""
+
+    name: str = Field("study", min_length=1, description="the study's name")
+    description: str = Field("", description="one line about it")
+    base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the study file)")
+    set: dict[str, Any] = Field(default_factory=dict, description="overrides shared by every run")
+    budget: int = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller")
+    controllers: list[ControllerEntry] = Field(min_length=1, description="the controllers compared")
+    train: list[ScenarioSet] = Field(min_length=1, description="the training scenario sets")
+    test: list[TestSet] = Field(min_length=1, description="the held-out test scenario sets")
+    trajectory: str | None = Field(None, description="the test set whose first seed's trajectories the report "
+                                                     "draws (default: the middle one)")
+    quick: Quick | None = Field(None, description="what --quick changes: budget, seeds, test")
+
+    @model_validator(mode="after")
+    def _names(self):
+        for what, items in (("controllers", self.controllers), ("train", self.train), ("test", self.test)):
+            names = [c.name for c in items]
+            if len(set(names)) != len(names):
+                raise ValueError(f"study.{what}: names must be distinct, got {names}")
+        if self.trajectory is not None and self.trajectory not in [t.name for t in self.test]:
+            raise ValueError(f"trajectory = {self.trajectory!r}: not a test set; test sets: "
+                             f"{', '.join(t.name for t in self.test)}")
+        return self
+
+    def quickened(self) -> "StudySection":
+        """The study as ``--quick`` runs it (the quick budget, fewer seeds and test sets)."""
+        if self.quick is None:
+            return self
+        cut = lambda sets: [s.model_copy(update={"seeds": s.seeds[: self.quick.seeds]})  # noqa: E731
+                            if s.seeds and self.quick.seeds else s for s in sets]
+        test = cut(self.test)[: self.quick.test] if self.quick.test else cut(self.test)
+        trajectory = self.trajectory if self.trajectory in [t.name for t in test] else None
+        return self.model_copy(update={"budget": self.quick.budget, "train": cut(self.train), "test": test,
+                                       "trajectory": trajectory})
+
+
+class StudyFile(Table):
+    study: StudySection
+
+
+def read_study_file(path) -> StudySection:
+    """Read and validate a study file (a one-line :class:`~fuzzyftc.tuning.TuningError` per problem)."""
+    return validate(StudyFile, read_toml_file(path, "study"), str(path)).study
