@@ -86,7 +86,8 @@ def ideal_command(result) -> np.ndarray | None:
     """The command that tracks ``y_d`` exactly (see :func:`inverse_dynamics_command`), computed once
     per scenario without its controller: it does not depend on the controller, and the claims study
     evaluates thousands of gains on the same three cases."""
-    key = result.scenario.model_dump_json(exclude={"controller", "name", "description"})
+    # a diverged run stops early: its samples are part of the key
+    key = (result.scenario.model_dump_json(exclude={"controller", "name", "description"}), result.t.size)
     if key not in _IDEAL_CACHE:
         if len(_IDEAL_CACHE) >= _IDEAL_CACHE_SIZE:
             _IDEAL_CACHE.pop(next(iter(_IDEAL_CACHE)))

@@ -21,7 +21,7 @@ REPORT_METRICS = (
     ("rmse", "tracking RMSE [rad]"),
     ("peak_after_fault", "peak |e| after the fault [rad]"),
     ("recovery_time", "recovery time [s]"),
-    ("u_peak", "peak |u| [N·m]"),
+    ("u_peak", "peak commanded |u| [N·m]"),
     ("chattering", "chattering [N·m/s]"),
     ("energy", "control energy [N²·m²·s]"),
 )
