@@ -73,13 +73,14 @@ def score_claims(rows) -> tuple[list[float], dict]:
     tracking = r / (1.0 + r) if math.isfinite(r) else 1.0
     failed = len(CHECKS) - sum(met.values())
     attrs = {name: met[name] for name in CHECKS}
-    attrs.update({f"{name}_value": float(pd_first(rows, f"{name}_value")) for name in CHECKS})
+    attrs.update({f"{name}_value": float(first_value(rows, f"{name}_value")) for name in CHECKS})
     attrs.update({"checks_met": len(CHECKS) - failed, "rmse": r, "runs": int(len(rows)),
                   "failed_runs": int((rows["outcome"] != "completed").sum())})
     return [failed + tracking], attrs
 
 
-def pd_first(rows, column) -> float:
+def first_value(rows, column) -> float:
+    """The first non-null value of ``column`` in ``rows`` (the one run whose case has that check), or NaN."""
     if column not in rows:
         return math.nan
     values = rows[column].dropna()
@@ -192,7 +193,7 @@ def write_claims(plan: ClaimsPlan, study, out: Path, wall_seconds: float) -> dic
     from ..scenarios import dump_scenario
     from ..simulation import simulate_batch
     from ..tuning.files import trials_frame
-    from ..tuning.tuner import completed_trials, select_trial
+    from ..tuning.tuner import completed_trials, select_trial, trial_scores
 
     best = select_trial(study)
     trials = completed_trials(study)
@@ -206,7 +207,7 @@ def write_claims(plan: ClaimsPlan, study, out: Path, wall_seconds: float) -> dic
                       + dump_scenario(scenario)).encode())
     results = dict(zip(scenarios, simulate_batch(list(scenarios.values()), keep="full")))
     claims = evaluate_claims(results)
-    counts = {name: sum(bool(t.user_attrs.get(name)) for t in trials) for name in CHECKS}
+    counts = {name: sum(bool(trial_scores(t).get(name)) for t in trials) for name in CHECKS}
     met_by_any = [n for n in CHECKS if counts[n]]
     bound = {}
     for name, result in results.items():
@@ -218,7 +219,7 @@ def write_claims(plan: ClaimsPlan, study, out: Path, wall_seconds: float) -> dic
         checks_table.append({"check": name, "case": claim.case, "claim": claim.text, "criterion": claim.criterion,
                              "best_measured": row["measured"], "best_holds": row["holds"],
                              "trials_meeting": counts[name], "detail": row["detail"]})
-    jointly = max((int(t.user_attrs.get("checks_met", 0)) for t in trials), default=0)
+    jointly = max((int(trial_scores(t).get("checks_met", 0)) for t in trials), default=0)
     summary = {
         "study": plan.spec.name, "trials": len(trials), "seed": plan.spec.seed, "sampler": plan.spec.sampler,
         "best_trial": best.number, "best_value": best.values[0], "best_params": best.params,

@@ -92,11 +92,19 @@ def plot_trajectories(results: dict, title: str, path) -> None:
             axes[1, i].plot(result.t, result.u[:, i], lw=0.8, label=name)
     for i in range(q):
         axes[0, i].set_title(f"tracking error e{i + 1} [rad]", fontsize=9)
-        axes[1, i].set_title(f"command u{i + 1} [N·m]", fontsize=9)
+        axes[1, i].set_title(f"commanded u{i + 1} [N·m] (dashed: the actuator limit)", fontsize=9)
         axes[1, i].set_xlabel("t [s]")
-        peak = max(np.nanpercentile(np.abs(r.u[:, i]), 99) for r in results.values())
+        # the median controller's 99th percentile: one controller's command far beyond the others (or
+        # beyond the actuator limit) goes off the panel instead of flattening every other line
+        peak = float(np.median([np.nanpercentile(np.abs(r.u[:, i]), 99) for r in results.values()]))
+        limit = first.scenario.actuator.limit
+        limit = limit[i] if isinstance(limit, list) else limit
+        if limit is not None:
+            for sign in (-1, 1):
+                axes[1, i].axhline(sign * limit, color="k", ls="--", lw=0.7)
+            peak = max(peak, limit)
         if math.isfinite(peak) and peak > 0:
-            axes[1, i].set_ylim(-1.2 * peak, 1.2 * peak)  # the 99th percentile: one spike does not flatten the rest
+            axes[1, i].set_ylim(-1.3 * peak, 1.3 * peak)
         for ax in axes[:, i]:
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)

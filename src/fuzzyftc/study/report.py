@@ -12,13 +12,15 @@ import json
 from html import escape
 from pathlib import Path
 
+import numpy as np
+
 from ..campaigns.storage import write_atomic
 from ..metrics import to_json_ready
 from ..report.html import STYLE, _fmt, _img, _table
 from ..scenarios import dump_scenario
 from .figures import plot_magnitudes, plot_pareto, plot_trajectories
 from .run import StudyResult
-from .stats import per_set, present_metrics, ranking, verdict
+from .stats import edge_sentences, per_set, present_metrics, ranking, saturation_sentences, verdict
 
 
 def _trial_axes(result: StudyResult) -> tuple[str, str]:
@@ -28,12 +30,15 @@ def _trial_axes(result: StudyResult) -> tuple[str, str]:
     return labels[0], (labels[1] if len(labels) > 1 else labels[0])
 
 
-def _trial_values(study, x: str, y: str):
+def _trial_values(study, x: str, y: str, failure: float):
+    """The completed trials' ``x`` and ``y``; a trial with a failed run (valued ``failure``) as NaN."""
     from ..tuning.files import trials_frame
 
     frame = trials_frame(study)
     frame = frame[frame["state"] == "COMPLETE"]
-    return frame[x].to_numpy(float), frame[y].to_numpy(float)
+    xs, ys = frame[x].to_numpy(float), frame[y].to_numpy(float)
+    failed = (xs >= failure) | (ys >= failure)
+    return np.where(failed, np.nan, xs), np.where(failed, np.nan, ys)
 
 
 def representative(result: StudyResult):
@@ -58,6 +63,8 @@ def write_study(result: StudyResult, out: Path, wall_seconds: float) -> dict:
     primary_metric = primary.metric if primary.metric and "." not in primary.metric else "rmse"
     table = ranking(rows, primary_metric, spec.seed)
     sentences = verdict(rows, table, primary_metric, spec.seed)
+    sentences += saturation_sentences(table, float(plan.base.get("sim", {}).get("T", 20.0)))
+    sentences += edge_sentences(plan.problems, result.best)
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     (out / "best").mkdir(exist_ok=True)
@@ -72,8 +79,9 @@ def write_study(result: StudyResult, out: Path, wall_seconds: float) -> dict:
                      trials_frame(result.studies[name]).to_csv(index=False, float_format="%.8g").encode())
     write_atomic(out / "test_runs.csv", rows.to_csv(index=False, float_format="%.8g").encode())
     x_label, y_label = _trial_axes(result)
-    plot_pareto({n: _trial_values(s, x_label, y_label) for n, s in result.studies.items()}, x_label, y_label,
-                figures / "pareto.png")
+    failure = next(iter(plan.problems.values())).options.failure
+    plot_pareto({n: _trial_values(s, x_label, y_label, failure) for n, s in result.studies.items()}, x_label,
+                y_label, figures / "pareto.png")
     plot_magnitudes(rows, figures / "magnitude.png")
     run, trajectories = representative(result)
     plot_trajectories(trajectories, f"test set {run.set}, seed {run.seed}: every controller as tuned",

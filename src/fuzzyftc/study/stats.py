@@ -24,6 +24,7 @@ REPORT_METRICS = (
     ("u_peak", "peak commanded |u| [N·m]"),
     ("chattering", "chattering [N·m/s]"),
     ("energy", "control energy [N²·m²·s]"),
+    ("saturated_time", "time at the actuator limit [s]"),
 )
 CONFIDENCE = 0.95
 RESAMPLES = 2000
@@ -168,6 +169,40 @@ def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) ->
             sentences.append(f"{name} never returned into the recovery band in {int(missing.iloc[0])} completed "
                              "test runs.")
     return sentences
+
+
+def at_bounds(parameters, params: dict, margin: float = 0.02) -> list[str]:
+    """The numeric parameters whose tuned value lies within ``margin`` of either end of its range
+    (in the search's own scale, logarithmic for ``log``): the search would have gone further."""
+    edge = []
+    for p in parameters:
+        if p.type == "choice" or p.key not in params:
+            continue
+        u = p.to_unit(params[p.key])
+        if u <= margin or u >= 1 - margin:
+            edge.append(f"{p.key} = {params[p.key]:.4g} ({'lower' if u <= margin else 'upper'} bound "
+                        f"{p.low if u <= margin else p.high:g})")
+    return edge
+
+
+def edge_sentences(problems: dict, best: dict) -> list[str]:
+    """A sentence per controller whose tuned parameters sit at the edge of their ranges."""
+    out = []
+    for name, problem in problems.items():
+        edge = at_bounds(problem.parameters, best[name])
+        if edge:
+            out.append(f"{name}'s tuned values at the edge of their ranges: {'; '.join(edge)}; its ranking holds "
+                       "for these ranges, wider ones might move it.")
+    return out
+
+
+def saturation_sentences(table: pd.DataFrame, horizon: float) -> list[str]:
+    """A sentence per controller that spends more than a tenth of the run at the actuator limit."""
+    if "saturated_time" not in table:
+        return []
+    return [f"{r['controller']} spends {r['saturated_time']:.3g} s of the {horizon:g} s runs at the actuator limit "
+            f"(mean; peak commanded |u| {_number(r.get('u_peak', math.nan))} N·m): it works saturated."
+            for _, r in table.iterrows() if np.isfinite(r["saturated_time"]) and r["saturated_time"] > 0.1 * horizon]
 
 
 def pareto_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:

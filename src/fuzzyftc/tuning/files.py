@@ -85,6 +85,8 @@ def trials_frame(study):
     recorded attributes (monitors, ``runs``, ``failed_runs``)."""
     import pandas as pd
 
+    from .tuner import trial_scores
+
     labels = study.user_attrs.get("objectives") or [f"value{j}" for j in range(len(study.directions))]
     rows = []
     for t in study.get_trials(deepcopy=False):
@@ -92,7 +94,7 @@ def trials_frame(study):
         for label, value in zip(labels, t.values or [None] * len(labels)):
             row[label] = value
         row.update({f"params_{k}": v for k, v in t.params.items()})
-        row.update({k: v for k, v in t.user_attrs.items() if k not in row})
+        row.update({k: v for k, v in trial_scores(t).items() if k not in row})
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -22,6 +22,7 @@ from .problem import TuningProblem
 from .spec import TuningError
 
 PROBLEM_ATTR = "fuzzyftc.problem"  # the study's user attribute holding the problem's hash
+SCORES_ATTR = "scores"  # a trial's user attribute holding its monitors, runs and failed runs (one write)
 SPEC_ATTR = "fuzzyftc.identity"
 
 
@@ -157,8 +158,7 @@ def run_tuning(problem: TuningProblem, storage: str, evaluator, trials: int, *, 
                 study.tell(trial, state=TrialState.FAIL)
             raise
         for trial, (values, attrs) in zip(asked, scored):
-            for key, value in attrs.items():
-                trial.set_user_attr(key, value)
+            trial.set_user_attr(SCORES_ATTR, attrs)  # one database write, not one per attribute
             study.tell(trial, values)
             if swarm is not None:
                 swarm.tell(trial.number, values[0])
@@ -200,7 +200,13 @@ def select_trial(study):
 
 def trial_runs(study) -> int:
     """Simulated runs the study's completed trials used (their ``runs`` attribute)."""
-    return int(sum(t.user_attrs.get("runs", 0) for t in completed_trials(study)))
+    return int(sum(trial_scores(t).get("runs", 0) for t in completed_trials(study)))
+
+
+def trial_scores(trial) -> dict:
+    """What a trial recorded beside its values: monitors, ``runs``, ``failed_runs`` (and any
+    attribute a custom score adds)."""
+    return trial.user_attrs.get(SCORES_ATTR, {})
 
 
 def finite(value) -> bool:
