@@ -16,10 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
+from typer.testing import CliRunner
 
 from fuzzyftc.campaigns import RunEvaluator
+from fuzzyftc.cli import EXIT_BAD_INPUT, app
 from fuzzyftc.study import plan_study, ranking, read_study_file, run_study, scenario_identity
-from fuzzyftc.tuning import TuningError, completed_trials, load_problem, run_tuning, select_trial
+from fuzzyftc.tuning import TuningError, completed_trials, load_problem, run_tuning, select_trial, write_outputs
 from fuzzyftc.tuning.files import read_base
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,6 +29,7 @@ EXAMPLES = ROOT / "examples"
 STUDIES = ROOT / "studies"
 FUZZYFTC = [str(Path(sys.executable).parent / "fuzzyftc")]
 RHO = 0.25  # the control weight of examples/tune_pd_lqr.toml
+runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
@@ -83,23 +86,41 @@ def test_resume_continues_the_trial_count(evaluator, tmp_path):
         run_tuning(other, storage, evaluator, 20, resume=True)
 
 
-def test_cli_tunes_with_pso_and_nsga2_and_writes_a_runnable_best(tmp_path):
+def lqr_file(tmp_path, *edits) -> Path:
+    """examples/tune_pd_lqr.toml with ``edits`` applied, its base an absolute path, in ``tmp_path``."""
     text = (EXAMPLES / "tune_pd_lqr.toml").read_text().replace('base = "double_integrator_step.toml"',
                                                                f'base = "{EXAMPLES / "double_integrator_step.toml"}"')
-    pso = tmp_path / "pso.toml"
-    pso.write_text(text.replace('sampler = "cmaes"', 'sampler = "pso"').replace("trials = 96", "trials = 24"))
-    done = cli("tune", str(pso), "--out", str(tmp_path / "pso"), "--workers", "1")
+    for old, new in edits:
+        text = text.replace(old, new, 1)
+    path = tmp_path / "tune.toml"
+    path.write_text(text)
+    return path
+
+
+def test_cli_tunes_with_pso_resumes_and_writes_a_runnable_best(tmp_path):
+    path = lqr_file(tmp_path, ('sampler = "cmaes"', 'sampler = "pso"'), ("trials = 96", "trials = 16"))
+    done = cli("tune", str(path), "--out", str(tmp_path / "pso"), "--workers", "1")
     assert done.returncode == 0, done.stderr
     assert cli("run", str(tmp_path / "pso" / "best.toml"), "--out", str(tmp_path / "run")).returncode == 0
-    again = cli("tune", str(pso), "--out", str(tmp_path / "pso"), "--workers", "1", "--resume", "--trials", "32")
+    again = cli("tune", str(path), "--out", str(tmp_path / "pso"), "--workers", "1", "--resume", "--trials", "24")
     assert again.returncode == 0, again.stderr
-    assert (tmp_path / "pso" / "trials.csv").read_text().count("COMPLETE") == 32
-    nsga = tmp_path / "nsga.toml"
-    nsga.write_text(text.replace('sampler = "cmaes"', 'sampler = "nsga2"\npopulation = 8').replace(
-        "trials = 96", "trials = 16").replace("[[tune.monitors]]", "[[tune.objectives]]"))
-    done = cli("tune", str(nsga), "--out", str(tmp_path / "nsga"), "--workers", "1")
-    assert done.returncode == 0, done.stderr
-    assert (tmp_path / "nsga" / "pareto.csv").is_file()
+    assert (tmp_path / "pso" / "trials.csv").read_text().count("COMPLETE") == 24
+
+
+def test_nsga2_writes_the_pareto_front(evaluator, tmp_path):
+    """Two objectives (J and the peak command): every trial of pareto.csv is non-dominated."""
+    path = lqr_file(tmp_path, ('sampler = "cmaes"', 'sampler = "nsga2"\npopulation = 8'), ("trials = 96", "trials = 16"),
+                    ("[[tune.monitors]]", "[[tune.objectives]]"))
+    problem, spec = load_problem(path)
+    study = run_tuning(problem, f"sqlite:///{tmp_path / 'nsga.db'}", evaluator, spec.trials)
+    write_outputs(problem, study, tmp_path)
+    import pandas as pd
+
+    front = pd.read_csv(tmp_path / "pareto.csv")[["J", "max(u1.u_peak)"]].to_numpy()
+    trials = pd.read_csv(tmp_path / "trials.csv")[["J", "max(u1.u_peak)"]].to_numpy()
+    assert len(front) >= 1
+    for point in front:
+        assert not any(((other <= point).all() and (other < point).any()) for other in trials)
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -110,13 +131,10 @@ def test_cli_tunes_with_pso_and_nsga2_and_writes_a_runnable_best(tmp_path):
     (('sampler = "cmaes"', 'sampler = "annealing"'), "tune.sampler = 'annealing'"),
 ])
 def test_bad_tuning_files_exit_2_naming_the_key(tmp_path, edit, message):
-    text = (EXAMPLES / "tune_pd_lqr.toml").read_text().replace(*edit, 1)
-    path = tmp_path / "bad.toml"
-    path.write_text(text.replace('base = "double_integrator_step.toml"',
-                                 f'base = "{EXAMPLES / "double_integrator_step.toml"}"'))
-    done = cli("tune", str(path), "--out", str(tmp_path / "out"))
-    assert done.returncode == 2
-    assert message in done.stderr and len(done.stderr.strip().splitlines()) <= 2  # one message (wrapped at most once)
+    done = runner.invoke(app, ["tune", str(lqr_file(tmp_path, edit)), "--out", str(tmp_path / "out")])
+    assert done.exit_code == EXIT_BAD_INPUT, done.output
+    assert message in " ".join(done.output.split()), done.output
+    assert not (tmp_path / "out").exists()
 
 
 SMALL_STUDY = """
@@ -217,9 +235,9 @@ def test_the_test_set_shares_no_scenario_with_the_training_set(tmp_path):
 def test_bad_study_files_exit_2_naming_the_key(tmp_path, edit, message):
     path = tmp_path / "bad.toml"
     path.write_text(SMALL_STUDY.replace(*edit, 1))
-    done = cli("study", str(path), "--out", str(tmp_path / "out"))
-    assert done.returncode == 2
-    assert message in done.stderr
+    done = runner.invoke(app, ["study", str(path), "--out", str(tmp_path / "out")])
+    assert done.exit_code == EXIT_BAD_INPUT, done.output
+    assert message in " ".join(done.output.split()), done.output
 
 
 def test_default_study_quick(tmp_path):

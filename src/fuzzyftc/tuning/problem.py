@@ -11,7 +11,6 @@ objective's statistic; a run that diverged, raised, or whose value is not finite
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -171,7 +170,3 @@ class TuningProblem:
                                           f"(or without prefix: {', '.join(suffixes)})")
         if not self.runs:
             raise TuningError(f"{self.name}: no training runs")
-
-
-def is_finite(value) -> bool:
-    return value is not None and isinstance(value, (int, float)) and math.isfinite(value)

@@ -13,7 +13,6 @@ study holds ``trials`` completed trials.
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -23,7 +22,6 @@ from .spec import TuningError
 
 PROBLEM_ATTR = "fuzzyftc.problem"  # the study's user attribute holding the problem's hash
 SCORES_ATTR = "scores"  # a trial's user attribute holding its monitors, runs and failed runs (one write)
-SPEC_ATTR = "fuzzyftc.identity"
 
 
 @dataclass
@@ -207,7 +205,3 @@ def trial_scores(trial) -> dict:
     """What a trial recorded beside its values: monitors, ``runs``, ``failed_runs`` (and any
     attribute a custom score adds)."""
     return trial.user_attrs.get(SCORES_ATTR, {})
-
-
-def finite(value) -> bool:
-    return isinstance(value, (int, float)) and math.isfinite(value)
