@@ -149,7 +149,13 @@ def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) ->
             continue
         best = table.loc[table[metric].idxmin()]
         others = table[table["controller"] != best["controller"]][metric].dropna()
-        margin = (f", next best {_number(others.min())}" if len(others) else "")
+        runner_up = table.loc[others.idxmin(), "controller"] if len(others) else None
+        if runner_up is None:
+            margin = ""
+        elif _number(others.min()) == _number(best[metric]):
+            margin = f", tied at three digits with {runner_up}"
+        else:
+            margin = f", next best {runner_up} {_number(others.min())}"
         sentences.append(f"Lowest {label}: {best['controller']}, {_number(best[metric])} "
                          f"(95 % CI {_number(best[metric + '_low'])} to {_number(best[metric + '_high'])}){margin}.")
     sets = per_set(rows, primary)
