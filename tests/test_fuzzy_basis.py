@@ -226,3 +226,74 @@ def test_invalid_widths_raise():
         FuzzyBasis(((0.0, 1.0),), ((1.0, 0.0),))
     with pytest.raises(ValueError, match="widths"):
         FuzzyBasis(((0.0, 1.0),), ((1.0, math.inf),))
+
+
+# --------------------------------------------------------------------------------------------
+# The factorised sums of the compiled loop: w^T theta and w_a^T w_b without forming w
+# --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", list(LAYOUTS))
+def test_factorised_output_and_overlap_match_direct_sums(name):
+    """``fuzzy_output`` (a chain of contractions) and ``basis_overlap`` (a product of per-input
+    dot products) equal ``w^T theta`` and ``w_a^T w_b`` summed over the rules of eq. (10)."""
+    centers, widths = LAYOUTS[name]
+    basis = FuzzyBasis(centers, widths)
+    rng = np.random.default_rng(zlib.crc32(name.encode()) + 1)
+    lo = np.array([min(c) - 1.0 for c in centers])
+    hi = np.array([max(c) + 1.0 for c in centers])
+    for _ in range(30):
+        z_a, z_b = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        theta = rng.normal(0.0, 2.0, basis.n_rules)
+        w_a, w_b = basis.evaluate_direct(z_a), basis.evaluate_direct(z_b)
+        direct_output = math.fsum(w_a * theta)
+        scale = math.fsum(np.abs(w_a * theta))
+        assert abs(basis.output(z_a, theta) - direct_output) <= 1e-13 * scale
+        direct_overlap = math.fsum(w_a * w_b)
+        assert basis.overlap(z_a, z_b) == pytest.approx(direct_overlap, rel=1e-12, abs=1e-300)
+
+
+# --------------------------------------------------------------------------------------------
+# The vectorisable exponential of the memberships
+# --------------------------------------------------------------------------------------------
+
+def _ulp_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance in units in the last place between non-negative doubles (their bit patterns are
+    ordered like the values, subnormals included)."""
+    return np.abs(a.view(np.int64) - b.view(np.int64))
+
+
+def test_exp_nonpositive_within_one_ulp_of_math_exp():
+    """Over the whole range the memberships use, ``[-746, 0]`` (the shifted exponents are <= 0;
+    below -745.2 the result underflows to 0): dense random points, the ends, the subnormal range
+    and the points where ``k = round(x / ln 2)`` changes. Measured maximum: 1 ulp (see
+    docs/performance.md)."""
+    import numba
+
+    from fuzzyftc.fuzzy.exponential import exp_nonpositive
+
+    @numba.njit
+    def exp_all(x, out):
+        for r in range(x.shape[0]):
+            out[r] = exp_nonpositive(x[r])
+
+    rng = np.random.default_rng(11)
+    ln2 = math.log(2.0)
+    halves = (np.arange(-1077, 1) + 0.5) * ln2  # where round(x / ln 2) switches
+    points = np.concatenate([
+        rng.uniform(-746.0, 0.0, 2_000_000),
+        -rng.exponential(1e-3, 200_000),  # near 0, where exp(x) is near 1
+        rng.uniform(-745.2, -708.0, 200_000),  # subnormal results
+        np.nextafter(halves, 0.0), np.nextafter(halves, -np.inf), halves,
+        [0.0, -0.0, -5e-324, -1e-300, -708.39641853226, -745.1332191019411, -745.1332191019412, -746.0],
+    ])
+    points = points[points >= -746.0]
+    out = np.empty_like(points)
+    exp_all(points, out)
+    expected = np.array([math.exp(x) for x in points])
+    errors = _ulp_distance(out, expected)
+    assert errors.max() <= 1, f"max error {errors.max()} ulp at x = {points[errors.argmax()]!r}"
+    assert out[points == 0.0].tolist() == [1.0, 1.0]  # the dominant set keeps its exact weight
+    # below the range: 0; NaN propagates
+    special = np.array([-746.5, -1e10, -np.inf, np.nan])
+    exp_all(special, out[:4])
+    assert out[:3].tolist() == [0.0, 0.0, 0.0] and math.isnan(out[3])

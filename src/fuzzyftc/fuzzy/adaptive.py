@@ -32,10 +32,19 @@ every stage, and the step is one weighted sum::
 
 with the RK4 weights ``c = dt/6 [1, 2, 2, 1]`` (or ``[dt, 0, 0, 0]``: forward Euler). Without
 leakage ``b = 0``: ``alpha = 1``, only ``beta_m,(m-1)`` is non-zero and a stage needs a single
-overlap ``w_m^T w_(m-1)``; this is the paper's law, and its path below keeps exactly the
-arithmetic the presets' stored metrics were computed with. With ``shared`` (every subsystem has
-the same fuzzy inputs and sets, as in the paper) the firing strengths and the overlaps are
-computed once and serve every subsystem.
+overlap ``w_m^T w_(m-1)``; this is the paper's law. With ``shared`` (every subsystem has the same
+fuzzy inputs and sets, as in the paper) the memberships and the overlaps are computed once and
+serve every subsystem.
+
+No stage forms ``w`` itself (:mod:`fuzzyftc.fuzzy.basis`): ``w_m^T theta_k`` is a chain of
+contractions with the stage's memberships, ``w_m^T w_j`` a product of per-input dot products, and
+the step writes ``sum_j c_j w_j`` block by block, ``w_j = P_j (x) mu_j,last`` with ``P_j`` the
+product t-norm of all inputs but the last (``N / m_last`` products per stage)::
+
+    theta[a + B l] <- scale theta[a + B l] + sum_j (c_j mu_j,last,l) P_j[a]      (B = N / m_last)
+
+in that order, one fused multiply-add per term. A batch of runs in the vector lanes does the same
+operations per run (:mod:`fuzzyftc.fuzzy.lanes`).
 """
 
 from __future__ import annotations
@@ -49,7 +58,8 @@ import numba
 import numpy as np
 
 from ..plants import get_plant
-from .basis import clip_bounds, firing_strengths, normalized_memberships
+from ..simulation.numba_internals import fused_multiply_add
+from .basis import basis_overlap, clip_bounds, fuzzy_output, normalized_memberships, rule_products
 
 LEAKAGES = ("none", "sigma", "e")
 NO_LEAKAGE, SIGMA_MODIFICATION, E_MODIFICATION = range(3)
@@ -70,15 +80,15 @@ class FuzzyApproximator(NamedTuple):
     shared: bool  # one basis serves every subsystem
     gamma: np.ndarray  # (q,) adaptation gain of (16)
     theta: np.ndarray  # (q, N) rule conclusions, eqs. (9), (16)
-    basis: np.ndarray  # (4, b, N): w at each stage (b = 1 if shared else q)
+    memberships: np.ndarray  # (4, b, d, m): normalised memberships at each stage (b = 1 if shared else q)
+    products: np.ndarray  # (4, b, N / m_last): P, the product t-norm of all inputs but the last
     rate: np.ndarray  # (4, q): s at each stage, 0 inside the dead zone (a = gamma rate)
     leak: np.ndarray  # (4, q): b at each stage
     alpha: np.ndarray  # (4, q)
     beta: np.ndarray  # (4, 4, q)
     overlap: np.ndarray  # (4, 4, b): w_m^T w_j, j < m
     inputs: np.ndarray  # (d,) work: the fuzzy inputs of one subsystem
-    memberships: np.ndarray  # (d, m) work
-    scratch: np.ndarray  # (N,) work of the firing strengths
+    scratch: np.ndarray  # (N,) work of the contractions
     step: np.ndarray  # (4,) work: the weights of the w_j in the step
     leakage: int  # NO_LEAKAGE, SIGMA_MODIFICATION, E_MODIFICATION
     leakage_gain: float
@@ -141,9 +151,10 @@ def pack_approximator(fuzzy, plant, gamma: float, theta0: float, leakage: str = 
     return FuzzyApproximator(
         sources=sources, n_inputs=n_inputs, n_sets=n_sets, centers=centers, inverse_widths=inverse_widths,
         lower=lower, upper=upper, shared=bool(shared), gamma=np.full(q, float(gamma)),
-        theta=np.full((q, n_rules), float(theta0)), basis=np.zeros((4, b, n_rules)), rate=np.zeros((4, q)),
-        leak=np.zeros((4, q)), alpha=np.ones((4, q)), beta=np.zeros((4, 4, q)), overlap=np.zeros((4, 4, b)),
-        inputs=np.zeros(d), memberships=np.zeros((d, centers.shape[2])), scratch=np.zeros(n_rules), step=np.zeros(4),
+        theta=np.full((q, n_rules), float(theta0)), memberships=np.zeros((4, b, d, centers.shape[2])),
+        products=np.zeros((4, b, n_rules // int(n_sets[0, d - 1]))), rate=np.zeros((4, q)), leak=np.zeros((4, q)),
+        alpha=np.ones((4, q)), beta=np.zeros((4, 4, q)), overlap=np.zeros((4, 4, b)),
+        inputs=np.zeros(d), scratch=np.zeros(n_rules), step=np.zeros(4),
         leakage=LEAKAGES.index(leakage), leakage_gain=float(leakage_gain),
         theta_radius=math.inf if theta_radius is None else float(theta_radius), dead_zone=float(dead_zone),
     )
@@ -154,44 +165,41 @@ def approximator_output(ap, i, stage, h, z, uf, s):
     """``w_i^T theta_i`` at RK4 stage ``stage`` (node ``h``): eq. (9) at the stage state of
     ``theta``; records what the rate (16) of ``theta`` needs at this stage."""
     b = 0 if ap.shared else i
-    w = ap.basis[stage, b]
     own_basis = i == 0 or not ap.shared
     if own_basis:
         d = ap.n_inputs[i]
         for j in range(d):  # fuzzy inputs: measured states, or the filtered control u_fi (A4)
             src = ap.sources[i, j]
             ap.inputs[j] = z[src] if src >= 0 else uf[i]
+        memberships = ap.memberships[stage, b]
         normalized_memberships(ap.inputs, d, ap.centers, ap.inverse_widths, ap.n_sets, ap.lower, ap.upper, i,
-                               ap.memberships)
-        firing_strengths(ap.memberships, d, ap.n_sets, i, ap.scratch, w)  # w_i(x), eq. (10)
-    theta = ap.theta[i]
-    n_rules = theta.shape[0]
+                               memberships)  # eq. (10), per input
+        rule_products(memberships, d - 1, ap.n_sets, i, ap.products[stage, b])
+        stage_overlaps(ap, i, b, stage)
+    w_theta = fuzzy_output(ap.memberships[stage, b], ap.n_inputs[i], ap.n_sets, i, ap.theta[i], ap.scratch)
+    return adapted_output(ap, i, b, stage, h, s, w_theta)
+
+
+@numba.njit(cache=True, inline="always")
+def stage_overlaps(ap, i, b, stage):
+    """``w_stage^T w_j`` for the earlier stages ``j`` the stage state of ``theta`` needs: the one
+    before without leakage, all of them with it."""
+    first = stage - 1 if ap.leakage == NO_LEAKAGE else 0
+    for j in range(max(first, 0), stage):
+        ap.overlap[stage, j, b] = basis_overlap(ap.memberships[stage, b], ap.memberships[j, b], ap.n_inputs[i],
+                                                ap.n_sets, i)
+
+
+@numba.njit(cache=True, inline="always")
+def adapted_output(ap, i, b, stage, h, s, w_theta):
+    """``w_stage^T theta_i^(stage)`` from ``w_stage^T theta_k`` (``w_theta``) and the overlaps (the
+    stage algebra of the module docstring); records the stage's ``a = gamma s`` and ``b``."""
     inside = abs(s) < ap.dead_zone
-    fuzzy_output = 0.0
+    fuzzy_output = w_theta
     if ap.leakage == NO_LEAKAGE:
-        if stage > 0 and own_basis:
-            # w^T theta and w^T w_(stage-1) in one pass over w
-            w_previous = ap.basis[stage - 1, b]
-            overlap = 0.0
-            for r in range(n_rules):
-                fuzzy_output += w[r] * theta[r]  # w_i^T theta_i, eq. (9), at the sample's theta
-                overlap += w[r] * w_previous[r]
-            ap.overlap[stage, stage - 1, b] = overlap
-        else:
-            for r in range(n_rules):
-                fuzzy_output += w[r] * theta[r]
-        if stage > 0:  # ... plus the RK4 stage increment of theta, h gamma s_(stage-1) w_(stage-1)
+        if stage > 0:  # the RK4 stage increment of theta, h gamma s_(stage-1) w_(stage-1)
             fuzzy_output += h * ap.gamma[i] * ap.rate[stage - 1, i] * ap.overlap[stage, stage - 1, b]
     else:
-        if own_basis:  # w^T w_j for every earlier stage j, shared by the subsystems
-            for j in range(stage):
-                w_j = ap.basis[j, b]
-                overlap = 0.0
-                for r in range(n_rules):
-                    overlap += w[r] * w_j[r]
-                ap.overlap[stage, j, b] = overlap
-        for r in range(n_rules):
-            fuzzy_output += w[r] * theta[r]
         if stage == 0:
             ap.alpha[0, i] = 1.0
         else:
@@ -214,35 +222,57 @@ def approximator_output(ap, i, stage, h, z, uf, s):
 
 
 @numba.njit(cache=True, inline="always")
+def step_weights(ap, i, weights, c):
+    """The step of ``theta_i`` (module docstring): writes the weights ``c_j`` of the ``w_j`` into
+    ``c`` (4,) and returns the factor ``scale`` of ``theta_k`` (1 without leakage)."""
+    g = ap.gamma[i]
+    if ap.leakage == NO_LEAKAGE:
+        for m in range(4):
+            c[m] = g * weights[m] * ap.rate[m, i]
+        return 1.0
+    scale = 1.0
+    for m in range(4):
+        c[m] = 0.0
+    for m in range(4):
+        if weights[m] == 0.0:
+            continue  # stages that were not evaluated (Euler) hold stale buffers
+        cb = weights[m] * ap.leak[m, i]
+        scale -= cb * ap.alpha[m, i]
+        c[m] += weights[m] * g * ap.rate[m, i]
+        for j in range(m):
+            c[j] -= cb * ap.beta[m, j, i]
+    return scale
+
+
+@numba.njit(cache=True, inline="always")
 def approximator_advance(ap, weights):
     """``theta`` one step on: eq. (16) by RK4 or forward Euler (``weights``), then the projection."""
     q = ap.theta.shape[0]
     n_rules = ap.theta.shape[1]
+    stages = 1 if weights[1] == 0.0 else 4
     for i in range(q):
         b = 0 if ap.shared else i
-        g = ap.gamma[i]
         theta = ap.theta[i]
-        w0, w1, w2, w3 = ap.basis[0, b], ap.basis[1, b], ap.basis[2, b], ap.basis[3, b]
-        if ap.leakage == NO_LEAKAGE:
-            a0, a1 = g * weights[0] * ap.rate[0, i], g * weights[1] * ap.rate[1, i]
-            a2, a3 = g * weights[2] * ap.rate[2, i], g * weights[3] * ap.rate[3, i]
-            for r in range(n_rules):
-                theta[r] += a0 * w0[r] + a1 * w1[r] + a2 * w2[r] + a3 * w3[r]
-        else:
-            scale = 1.0
-            c = ap.step
-            for m in range(4):
-                c[m] = 0.0
-            for m in range(4):
-                if weights[m] == 0.0:
-                    continue  # stages that were not evaluated (Euler) hold stale buffers
-                cb = weights[m] * ap.leak[m, i]
-                scale -= cb * ap.alpha[m, i]
-                c[m] += weights[m] * g * ap.rate[m, i]
-                for j in range(m):
-                    c[j] -= cb * ap.beta[m, j, i]
-            for r in range(n_rules):
-                theta[r] = scale * theta[r] + c[0] * w0[r] + c[1] * w1[r] + c[2] * w2[r] + c[3] * w3[r]
+        scale = step_weights(ap, i, weights, ap.step)
+        last = ap.n_inputs[i] - 1
+        block = numba.uint64(n_rules // ap.n_sets[i, last])
+        p0, p1, p2, p3 = ap.products[0, b], ap.products[1, b], ap.products[2, b], ap.products[3, b]
+        for l in range(ap.n_sets[i, last]):
+            k0 = ap.step[0] * ap.memberships[0, b, last, l]
+            base = numba.uint64(l) * block
+            if stages == 1:
+                for a in range(block):
+                    theta[base + a] = fused_multiply_add(scale, theta[base + a], k0 * p0[a])
+            else:
+                k1 = ap.step[1] * ap.memberships[1, b, last, l]
+                k2 = ap.step[2] * ap.memberships[2, b, last, l]
+                k3 = ap.step[3] * ap.memberships[3, b, last, l]
+                for a in range(block):
+                    t = k0 * p0[a]
+                    t = fused_multiply_add(k1, p1[a], t)
+                    t = fused_multiply_add(k2, p2[a], t)
+                    t = fused_multiply_add(k3, p3[a], t)
+                    theta[base + a] = fused_multiply_add(scale, theta[base + a], t)
         if ap.theta_radius < math.inf:
             norm = theta_norm(ap, i)
             if norm > ap.theta_radius:
@@ -253,8 +283,28 @@ def approximator_advance(ap, weights):
 
 @numba.njit(cache=True, inline="always")
 def theta_norm(ap, i):
-    """``||theta_i||``."""
-    total = 0.0
-    for r in range(ap.theta.shape[1]):
-        total += ap.theta[i, r] * ap.theta[i, r]
-    return math.sqrt(total)
+    """``||theta_i||`` (:func:`euclidean_norm`)."""
+    return euclidean_norm(ap.theta[i])
+
+
+@numba.njit(cache=True, inline="always")
+def euclidean_norm(values):
+    """``sqrt(sum values^2)`` in a fixed order: eight partial sums over the indices ``r mod 8``
+    (each in index order, a fused multiply-add per term), added pairwise. Eight independent chains
+    keep the multiply-adds from waiting on each other, and a run in the vector lanes sums in the
+    same order."""
+    n = values.shape[0]
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    full = n - n % 8
+    for r in range(0, full, 8):
+        s0 = fused_multiply_add(values[r], values[r], s0)
+        s1 = fused_multiply_add(values[r + 1], values[r + 1], s1)
+        s2 = fused_multiply_add(values[r + 2], values[r + 2], s2)
+        s3 = fused_multiply_add(values[r + 3], values[r + 3], s3)
+        s4 = fused_multiply_add(values[r + 4], values[r + 4], s4)
+        s5 = fused_multiply_add(values[r + 5], values[r + 5], s5)
+        s6 = fused_multiply_add(values[r + 6], values[r + 6], s6)
+        s7 = fused_multiply_add(values[r + 7], values[r + 7], s7)
+    for r in range(full, n):
+        s0 = fused_multiply_add(values[r], values[r], s0)
+    return math.sqrt(((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7)))

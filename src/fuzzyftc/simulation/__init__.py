@@ -1,6 +1,19 @@
-"""Simulation: the compiled closed loop, its public entries and the result objects."""
+"""Simulation: the compiled closed loop, its public entries and the result objects.
 
-from .engine import RunControl, compile_scenario, simulate, simulate_batch
-from .result import RunSummary, SimulationResult, metrics_frame
+The entries are imported on first use (PEP 562), so that the modules the loop is compiled from
+(:mod:`fuzzyftc.fuzzy`, which needs :mod:`.numba_internals`) can import from this package
+without importing the engine, which imports them.
+"""
 
-__all__ = ["RunControl", "RunSummary", "SimulationResult", "compile_scenario", "metrics_frame", "simulate", "simulate_batch"]
+import importlib
+
+_ENTRIES = {"RunControl": "engine", "compile_scenario": "engine", "simulate": "engine", "simulate_batch": "engine",
+            "RunSummary": "result", "SimulationResult": "result", "metrics_frame": "result"}
+
+__all__ = sorted(_ENTRIES)
+
+
+def __getattr__(name):
+    if name in _ENTRIES:
+        return getattr(importlib.import_module(f".{_ENTRIES[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -42,7 +42,12 @@ Why the code looks the way it does (docs/performance.md has the measurements):
 - the stage buffers are ``(4, ...)`` arrays indexed by the stage, so that each helper has a
   single call site and is inlined once;
 - loops index with loop variables, so Numba emits no negative-index wraparound and LLVM
-  vectorises them; ``FAST`` allows reassociating reductions.
+  vectorises them;
+- no fast-math flags (``FASTMATH = False``): every operation rounds as written, wherever it is
+  inlined and however LLVM vectorises it, so that a batch of runs in the vector lanes
+  (:mod:`fuzzyftc.simulation.lanes`) computes per run exactly what this loop computes. The long
+  sums are written in a fixed order with explicit fused multiply-adds instead
+  (:mod:`fuzzyftc.fuzzy.basis`).
 """
 
 from __future__ import annotations
@@ -66,9 +71,10 @@ from .numba_internals import unmanaged
 from .structures import (CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME,
                          OUTCOME, PLANT_ERROR, PROGRESS, STATUS_EVERY, UNWRITTEN_BITS, Work)
 
-# Reassociation lets LLVM vectorise the reductions (w^T theta) and contract a*b + c into FMAs;
-# no-NaN/no-inf assumptions are deliberately left out, so divergence checks stay exact.
-FAST = {"reassoc", "contract", "nsz"}
+# No reassociation, contraction or signed-zero liberties: reassociated reductions come out in
+# whatever order LLVM picks for the loop at hand, which a run in the lanes of a batch cannot
+# reproduce (see the module docstring).
+FASTMATH = False
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 
 
@@ -196,7 +202,7 @@ def _plant_and_filter(t, k, stage, Zs, n, plant, ua, us, disturbance, filter_off
     return True
 
 
-@numba.njit(cache=True, fastmath=FAST, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _rk4_stage_state(Z, dZ, stage, h, count, Zs):
     """Stage state ``Zs = Z + h k_(stage-1)`` over the first ``count`` entries (``h = 0``: a copy)."""
     previous = max(stage - 1, 0)
@@ -204,7 +210,7 @@ def _rk4_stage_state(Z, dZ, stage, h, count, Zs):
         Zs[r] = Z[r] + h * dZ[previous, r]
 
 
-@numba.njit(cache=True, fastmath=FAST, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _rk4_update(Z, dZ, h, count):
     """``Z += h/6 (k1 + 2 k2 + 2 k3 + k4)`` over the first ``count`` entries."""
     c = h / 6.0
@@ -392,7 +398,7 @@ def kernel_for(controller_type: type, builtin: bool = True):
         function = types.FunctionType(template.__code__, namespace, template.__name__)
         function.__qualname__, function.__module__ = template.__qualname__, template.__module__
         function.__doc__ = template.__doc__
-        return numba.njit(cache=builtin, fastmath=FAST, **flags)(function)
+        return numba.njit(cache=builtin, fastmath=FASTMATH, **flags)(function)
 
     namespace["time_loop"] = specialise(time_loop)
     # nogil: independent runs can share a process's threads (fuzzyftc.simulate_batch)
