@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 import batch_throughput  # noqa: E402
 import controllers  # noqa: E402
+import campaign_throughput  # noqa: E402
 import cost_growth  # noqa: E402
 import single_run  # noqa: E402
 
@@ -26,3 +27,5 @@ if __name__ == "__main__":
     cost_growth.main(quick)
     print("\n== controllers, and daffttc against the loop before controllers were components ==")
     controllers.main(quick)
+    print("\n== campaign throughput against simulate_batch, and its memory ==")
+    campaign_throughput.main(quick)

@@ -9,9 +9,6 @@ previous contents).
 
 from __future__ import annotations
 
-import hashlib
-import importlib
-import importlib.util
 import sys
 from pathlib import Path
 from typing import Annotated, Literal, Optional, get_args, get_origin
@@ -20,12 +17,30 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from .campaigns.cli import campaign_app
 from .scenarios import ScenarioError, dump_scenario, load_scenario, preset_names
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study.")
 console = Console()
 errors = Console(stderr=True)
+app.add_typer(campaign_app, name="campaign")  # fuzzyftc campaign run | report | scenario
+
+def _version(value: bool):
+    if value:
+        from . import __version__
+
+        console.print(f"fuzzyftc {__version__}", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit")] = False,
+):
+    """Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study."""
+
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -52,24 +67,13 @@ def _import_modules(modules):
     ``json.py`` does not replace the standard module; whatever it raises, ``sys.exit`` included,
     is one line and exit code 2.
     """
+    from .modules import import_user_module
+
     for spec in modules or []:
         try:
-            if spec.endswith(".py"):
-                path = Path(spec)
-                if not path.is_file():
-                    _fail(f"--module {spec}: no such file")
-                digest = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
-                name = f"fuzzyftc_user_module_{path.stem if path.stem.isidentifier() else 'file'}_{digest}"
-                module_spec = importlib.util.spec_from_file_location(name, path)
-                module = importlib.util.module_from_spec(module_spec)
-                sys.modules[name] = module
-                try:
-                    module_spec.loader.exec_module(module)
-                except BaseException:
-                    sys.modules.pop(name, None)
-                    raise
-            else:
-                importlib.import_module(spec)
+            import_user_module(spec)
+        except FileNotFoundError:
+            _fail(f"--module {spec}: no such file")
         except typer.Exit:
             raise
         except SystemExit as exc:
