@@ -129,3 +129,31 @@ def test_streaming_metrics_match_numpy_formulas(case, overrides):
     # the band case recovers: a finite recovery time that the formula confirms
     if overrides.get("metrics.band") == 0.3:
         assert any(math.isfinite(m["outputs"][y]["recovery_time"]) for y in ("y1", "y2"))
+
+
+def test_runs_in_lanes_are_bit_identical_to_single_runs(singles):
+    """``lanes=True``: the DAFFTTC runs of a metrics-only batch go through the lanes loop in groups
+    (padded to 8), the sampled-mode run and a projected-theta run alone; every entry has exactly
+    the metrics of ``simulate`` (including a diverging lane and a leakage group of its own)."""
+    extra = [
+        fuzzyftc.load_scenario("paper-case3", {"sim.T": 6.0, "controller.leakage": "sigma",
+                                               "controller.leakage_gain": 0.1, "controller.dead_zone": 0.01}),
+        fuzzyftc.load_scenario("paper-case3", {"sim.T": 6.0, "controller.leakage": "e",
+                                               "controller.leakage_gain": 0.05, "seed": 4}),
+        fuzzyftc.load_scenario("paper-case3", {"sim.T": 6.0, "controller.theta_radius": 0.5}),
+        fuzzyftc.load_scenario("paper-case3", {"sim.T": 6.0, "seed": 2, "sim.divergence_bound": 0.6}),  # diverges
+    ]
+    batch = fuzzyftc.simulate_batch(scenarios() + extra, keep="metrics", workers=2, lanes=True)
+    expected = singles + [fuzzyftc.simulate(sc) for sc in extra]
+    for entry, one in zip(batch, expected):
+        assert isinstance(entry, fuzzyftc.RunSummary)
+        assert entry.metrics() == one.metrics()
+        assert entry.outcome == one.outcome and entry.samples == one.samples
+    assert batch[-1].metrics()["bounded"] is False
+    from fuzzyftc.simulation.lanes import lanes_key
+    from fuzzyftc.simulation.engine import compile_scenario
+
+    keys = [lanes_key(compile_scenario(sc), 0) for sc in scenarios() + extra]
+    assert keys[0] == keys[1] == keys[2] == keys[3] == keys[8]  # one group (padded), values differ
+    assert keys[4] is None and keys[7] is None  # sampled mode; theta projection
+    assert keys[5] not in (None, keys[0]) and keys[6] not in (None, keys[0], keys[5])

@@ -94,9 +94,10 @@ def test_smc_with_smooth_switching_reproduces_the_kernel_over_20_s(case, tmp_pat
 
 
 def test_default_smc_loop_amplifies_one_ulp_after_the_tested_horizon():
-    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.T": 3.0})
+    # 4 s: the kernel without fast-math (exact IEEE rounding) has the one ulp at 7e-4 after 3 s, 0.15 after 4 s
+    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.T": 4.0})
     spread, since = one_ulp_sensitivity(sc)
-    assert SMC_HORIZON < since < 3.0 and spread > 1e-3  # chaotic, but not before the horizon tested
+    assert SMC_HORIZON < since < 4.0 and spread > 1e-3  # chaotic, but not before the horizon tested
     calm, never = one_ulp_sensitivity(scenario_for("smc", "paper-case1", **{"controller.switching": "tanh"}))
     assert calm < 1e-12 and never == math.inf
 

@@ -287,6 +287,7 @@ MATH_FUNCTIONS = {  # math.<name>: (C function, arity, result type)
     "atan": ("atan", 1, FLOAT), "atan2": ("atan2", 2, FLOAT), "hypot": ("hypot", 2, FLOAT),
     "fabs": ("fabs", 1, FLOAT), "copysign": ("copysign", 2, FLOAT), "expm1": ("expm1", 1, FLOAT),
     "log1p": ("log1p", 1, FLOAT), "erf": ("erf", 1, FLOAT),
+    "fma": ("fma", 3, FLOAT),  # the laws' fused_multiply_add (C99: rounded once, as llvm.fma)
     "isfinite": ("isfinite", 1, BOOL), "isnan": ("isnan", 1, BOOL), "isinf": ("isinf", 1, BOOL),
 }
 MATH_CONSTANTS = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
@@ -929,6 +930,9 @@ class FunctionTranslator:
             self.fail(node, f"{name!r} is a module: the module {obj.__name__} cannot be translated")
         if getattr(obj, "__self__", None) is math and getattr(obj, "__name__", "") in MATH_FUNCTIONS:
             return Val(type=Builtin("math." + obj.__name__))  # from math import exp
+        builtin = _substitute(obj)
+        if builtin is not None:
+            return Val(type=Builtin(builtin))
         if isinstance(obj, tuple) and obj and all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                   for v in obj):
             return Val(type=TupleType(name), const=obj)
@@ -1389,6 +1393,20 @@ def value_pointer(v: Val) -> Val:
         return Val(v.code, v.type, _pointer_prec(v.code), names=v.names, pure=v.pure, offset=literal(0))
     return Val(f"{v.code} + {paren(offset, ADD + 1)}", v.type, ADD, names=v.names | offset.names,
                pure=v.pure and offset.pure, offset=literal(0))
+
+
+def _substitute(obj) -> str | None:
+    """The ``math`` function that stands in C for one of the kernel's arithmetic helpers: the
+    fused multiply-add is C99's ``fma`` (the same single rounding), and the kernel's vectorisable
+    exponential (:mod:`fuzzyftc.fuzzy.exponential`, within 1 ulp of ``math.exp``) is ``exp``."""
+    from ..fuzzy.exponential import exp_nonpositive
+    from ..simulation.numba_internals import fused_multiply_add
+
+    if obj is fused_multiply_add:
+        return "math.fma"
+    if obj is exp_nonpositive:
+        return "math.exp"
+    return None
 
 
 def python_function(obj):

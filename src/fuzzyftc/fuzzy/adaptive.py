@@ -90,6 +90,7 @@ class FuzzyApproximator(NamedTuple):
     inputs: np.ndarray  # (d,) work: the fuzzy inputs of one subsystem
     scratch: np.ndarray  # (N,) work of the contractions
     step: np.ndarray  # (4,) work: the weights of the w_j in the step
+    outputs: np.ndarray  # (q,) work: w_i^T theta_i,k of the stage, for a run in the lanes (fuzzy.lanes)
     leakage: int  # NO_LEAKAGE, SIGMA_MODIFICATION, E_MODIFICATION
     leakage_gain: float
     theta_radius: float  # inf: no projection
@@ -154,7 +155,7 @@ def pack_approximator(fuzzy, plant, gamma: float, theta0: float, leakage: str = 
         theta=np.full((q, n_rules), float(theta0)), memberships=np.zeros((4, b, d, centers.shape[2])),
         products=np.zeros((4, b, n_rules // int(n_sets[0, d - 1]))), rate=np.zeros((4, q)), leak=np.zeros((4, q)),
         alpha=np.ones((4, q)), beta=np.zeros((4, 4, q)), overlap=np.zeros((4, 4, b)),
-        inputs=np.zeros(d), scratch=np.zeros(n_rules), step=np.zeros(4),
+        inputs=np.zeros(d), scratch=np.zeros(n_rules), step=np.zeros(4), outputs=np.zeros(q),
         leakage=LEAKAGES.index(leakage), leakage_gain=float(leakage_gain),
         theta_radius=math.inf if theta_radius is None else float(theta_radius), dead_zone=float(dead_zone),
     )

@@ -97,8 +97,8 @@ def normalized_memberships(z, n_inputs, centers, inverse_widths, n_sets, lower, 
         Written: row ``j`` sums to 1 over its first ``n_sets[system, j]`` entries.
 
     The arrays are indexed rather than sliced so that the compiled loop creates no views. The
-    exponentials of all inputs are one loop over ``out`` (C-contiguous), which vectorises; the
-    padding entries of ``out`` (``l >= n_sets``) are overwritten with values nothing reads.
+    exponentials run over whole rows of ``out``, which vectorises; the padding entries of ``out``
+    (``l >= n_sets``) are overwritten with values nothing reads.
     """
     for j in range(n_inputs):
         m = n_sets[system, j]
@@ -111,9 +111,9 @@ def normalized_memberships(z, n_inputs, centers, inverse_widths, n_sets, lower, 
                 d_min = d
         for l in range(m):
             out[j, l] = shifted_exponent(out[j, l], d_min)
-    flat = out.reshape(out.size)
-    for f in range(n_inputs * out.shape[1]):
-        flat[f] = exp_nonpositive(flat[f])
+    for j in range(n_inputs):  # rows of the full padded width: a loop without a data-dependent count
+        for l in range(out.shape[1]):
+            out[j, l] = exp_nonpositive(out[j, l])
     for j in range(n_inputs):
         m = n_sets[system, j]
         total = 0.0
@@ -220,7 +220,13 @@ def _contract_block(memberships, j, m, values, source, block, out, target):
 
 @numba.njit(cache=True, inline="always")
 def _add_terms(memberships, j, first, count, values, source, block, out, target):
-    """Adds the terms ``l = first .. first + count - 1`` (``count <= 4``) of :func:`_contract_block`."""
+    """Adds the terms ``l = first .. first + count - 1`` (``count <= 4``) of :func:`_contract_block`.
+
+    The set indices are clamped to the array (a no-op where they are read) so that the C
+    translator (:mod:`fuzzyftc.export.translate`), which checks constant indices also in the
+    branches it cannot rule out, accepts every branch."""
+    last = memberships.shape[1] - 1
+    l1, l2, l3 = min(first + 1, last), min(first + 2, last), min(first + 3, last)
     o0 = source + numba.uint64(first) * block
     o1, o2, o3 = o0 + block, o0 + 2 * block, o0 + 3 * block
     if count == 1:
@@ -228,19 +234,19 @@ def _add_terms(memberships, j, first, count, values, source, block, out, target)
         for a in range(block):
             out[target + a] = fused_multiply_add(c0, values[o0 + a], out[target + a])
     elif count == 2:
-        c0, c1 = memberships[j, first], memberships[j, first + 1]
+        c0, c1 = memberships[j, first], memberships[j, l1]
         for a in range(block):
             t = fused_multiply_add(c0, values[o0 + a], out[target + a])
             out[target + a] = fused_multiply_add(c1, values[o1 + a], t)
     elif count == 3:
-        c0, c1, c2 = memberships[j, first], memberships[j, first + 1], memberships[j, first + 2]
+        c0, c1, c2 = memberships[j, first], memberships[j, l1], memberships[j, l2]
         for a in range(block):
             t = fused_multiply_add(c0, values[o0 + a], out[target + a])
             t = fused_multiply_add(c1, values[o1 + a], t)
             out[target + a] = fused_multiply_add(c2, values[o2 + a], t)
     else:
-        c0, c1 = memberships[j, first], memberships[j, first + 1]
-        c2, c3 = memberships[j, first + 2], memberships[j, first + 3]
+        c0, c1 = memberships[j, first], memberships[j, l1]
+        c2, c3 = memberships[j, l2], memberships[j, l3]
         for a in range(block):
             t = fused_multiply_add(c0, values[o0 + a], out[target + a])
             t = fused_multiply_add(c1, values[o1 + a], t)

@@ -32,6 +32,7 @@ from ..metrics import MetricState, metric_settings, new_accumulators
 from ..plants import Plant, PlantArrays, get_plant
 from ..references import pack_references
 from .kernel import kernel_for
+from .lanes import LANES, LanesControl, lanes_key, run_lanes
 from .result import RunSummary, SimulationResult
 from .structures import (CANCEL, CANCELLED, COMPLETED, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME, MODES,
                          OUTCOME, PLANT_ERROR, PROGRESS, STATUS_SIZE, Logs, LoopInputs, SimSettings)
@@ -253,13 +254,22 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
     compiled.runs += 1
     data = compiled.controller_data
     n_valid = int(kernel(plant.compiled_dynamics, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status))
-    finals = _final_states(compiled, final_states)
-    outcome = OUTCOMES[int(status[OUTCOME])]
-    failure = _plant_error(compiled, status) if outcome == "plant_error" else None
     if log_every:
+        finals = _final_states(compiled, final_states)
+        outcome = OUTCOMES[int(status[OUTCOME])]
+        failure = _plant_error(compiled, status) if outcome == "plant_error" else None
         return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome,
                                           failure)
-    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, finals, outcome, failure)
+    return summarise(compiled, n_valid, outputs, inputs, final_states, status)
+
+
+def summarise(compiled: CompiledScenario, n_valid: int, outputs, inputs, final_states, status) -> RunSummary:
+    """The :class:`RunSummary` of a metrics-only run from what the loop left: its samples, metric
+    accumulators, the controller's states at the last good sample and the status array."""
+    outcome = OUTCOMES[int(status[OUTCOME])]
+    failure = _plant_error(compiled, status) if outcome == "plant_error" else None
+    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, _final_states(compiled, final_states),
+                                        outcome, failure)
 
 
 def _plant_error(compiled: CompiledScenario, status: np.ndarray) -> str:
@@ -421,7 +431,8 @@ def simulate(scenario: "Scenario", control: RunControl | None = None) -> Simulat
 
 
 def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimate: int = 10,
-                   workers: int | None = None, progress: bool | Callable[[int], None] = False) -> list:
+                   workers: int | None = None, progress: bool | Callable[[int], None] = False,
+                   lanes: bool = False) -> list:
     """Run many scenarios in parallel on a pool of threads.
 
     Parameters
@@ -442,6 +453,12 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
     progress : bool or callable
         ``True`` shows a progress bar (Rich); a callable is called with 1 after each finished run
         (to drive a bar of the caller's).
+    lanes : bool
+        With ``keep = "metrics"``, advance up to :data:`~fuzzyftc.fuzzy.lanes.LANES` runs of the
+        same structure together, their fuzzy arithmetic with the run as the innermost axis
+        (:mod:`fuzzyftc.simulation.lanes`: DAFFTTC with a shared basis in continuous mode; other
+        runs go one by one). Off by default: on this project's machine it is about half as fast
+        as one run per call (docs/performance.md says why); the results are the same bits.
 
     Returns
     -------
@@ -459,6 +476,8 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
         raise ScenarioError(f"workers = {workers!r}: must be an integer >= 1, or None for one per CPU")
     if not (progress is None or isinstance(progress, bool) or callable(progress)):
         raise ScenarioError(f"progress = {progress!r}: must be True, False or a callable")
+    if not isinstance(lanes, bool):
+        raise ScenarioError(f"lanes = {lanes!r}: must be True or False")
     if isinstance(scenarios, (str, bytes)) or not isinstance(scenarios, Iterable):
         raise ScenarioError(f"scenarios: expected a sequence of Scenario, got {type(scenarios).__name__}")
     log_every = {"full": 1, "decimated": decimate, "metrics": 0}[keep]
@@ -473,16 +492,41 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
     controls: set[RunControl] = set()
     stop = threading.Event()
 
-    def one(scenario):
-        _block_interrupts_in_this_thread()
-        if stop.is_set():
-            return None
+    def one(compiled):
         control = RunControl()
         controls.add(control)
         try:
-            return run_compiled(compile_scenario(scenario), log_every, control)
+            return run_compiled(compiled, log_every, control)
         finally:
             controls.discard(control)
+
+    def together(group):
+        control = LanesControl()
+        controls.add(control)
+        try:
+            rows = run_lanes(group, control)
+        finally:
+            controls.discard(control)
+        return [summarise(compiled, *row) for compiled, row in zip(group, rows)]
+
+    def chunk(indices):
+        """The runs ``indices``: those that share a lanes key together, the others one by one."""
+        _block_interrupts_in_this_thread()
+        if stop.is_set():
+            return [None] * len(indices)
+        compiled = [compile_scenario(scenarios[i]) for i in indices]
+        groups: dict = {}
+        for position, c in enumerate(compiled):
+            groups.setdefault(lanes_key(c, log_every) if len(indices) > 1 else None, []).append(position)
+        out = [None] * len(indices)
+        for key, members in groups.items():
+            if key is None or len(members) < 2:
+                for position in members:
+                    out[position] = one(compiled[position])
+            else:
+                for position, result in zip(members, together([compiled[p] for p in members])):
+                    out[position] = result
+        return out
 
     bar = None
     advance = progress if callable(progress) else None
@@ -495,11 +539,14 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
         advance = lambda n: bar.advance(task, n)  # noqa: E731
     pool = ThreadPoolExecutor(max_workers=workers)
     try:
+        size = LANES if lanes and log_every == 0 else 1
+        chunks = [range(start, min(start + size, len(scenarios))) for start in range(0, len(scenarios), size)]
         results = []
-        for future in [pool.submit(one, scenario) for scenario in scenarios]:
-            results.append(_result_interruptibly(future))
+        for future in [pool.submit(chunk, indices) for indices in chunks]:
+            done = _result_interruptibly(future)
+            results.extend(done)
             if advance is not None:
-                advance(1)
+                advance(len(done))
     except KeyboardInterrupt:
         stop.set()  # Ctrl-C: the running loops stop within STATUS_EVERY samples, the rest never start
         for control in list(controls):
