@@ -6,13 +6,15 @@ setting changed; a least-squares line through each series gives the cost per ste
 
     python benchmarks/cost_growth.py [--quick]
 
-Writes benchmarks/results/cost_growth.json.
+Writes benchmarks/results/cost_growth.json and (not with --quick) docs/cost_growth.png, which
+also draws benchmarks/results/cost_growth_before.json, the same series measured before issue 11.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +22,8 @@ import fuzzyftc
 from fuzzyftc.simulation.engine import compile_scenario, run_compiled
 
 from results_io import save
+
+HERE = Path(__file__).parent
 
 
 
@@ -89,7 +93,43 @@ def main(quick: bool = False) -> dict:
     print("filter order (u_f as a 5th fuzzy input with 3 sets):",
           ", ".join(f"order {o}: {s * 1e3:.2f} ms" for o, s in order_rows))
     save("cost_growth", out, quick)
+    if not quick:
+        plot(out, HERE.parent / "docs" / "cost_growth.png")
     return out
+
+
+def plot(out: dict, path: Path) -> None:
+    """Cost per run against the horizon and against the rule count, now and before issue 11."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = {"after issue 11": out}
+    before = HERE / "results" / "cost_growth_before.json"
+    if before.is_file():
+        series["before issue 11"] = json.loads(before.read_text())
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    for (label, data), style in zip(series.items(), ("o-", "s--")):
+        h = data["horizon"]
+        left.plot(h["T"], np.array(h["seconds"]) * 1e3, style, label=f"{label}: {h['seconds_per_step'] * 1e6:.2f} us/step")
+        r = data["rules"]
+        right.plot(r["rules"], np.array(r["seconds"]) * 1e3, style,
+                   label=f"{label}: {r['seconds_per_rule_step'] * 1e9:.2f} ns/rule/step + "
+                         f"{r['intercept_per_step_s'] * 1e6:.2f} us/step")
+    left.set_xlabel("horizon T [s] (dt = 0.01)")
+    left.set_ylabel("kernel time per run [ms]")
+    left.set_title("paper-case3, faults from t = 0")
+    right.set_xlabel("rules (4 inputs, m sets each)")
+    right.set_ylabel("kernel time per run [ms], T = 20 s")
+    right.set_title("rule count")
+    for ax in (left, right):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 if __name__ == "__main__":

@@ -178,14 +178,19 @@ def test_counted_operations_follow_the_laws_loops(tmp_path):
         counts[m] = mean
         assert largest["exp"] == mean["exp"] == 4 * m  # one exponential per set, once: the basis is shared
         assert mean["sin"] == mean["cos"] == 2 and mean["tanh"] == mean["sqrt"] == 0
-    # multiplications: the basis chain sum_k m^k, w^T theta (2 N), theta += sum of 4 stage terms
-    # (2 (4 N + 8)), the memberships (4 per set and input), plus a part that does not depend on m
+    # multiplications: the products of the first three inputs (m + m^2 + m^3), per subsystem the
+    # first term of each contraction of w^T theta (m^3 + m^2 + m + 1) and the Euler step of theta
+    # (m + N, and 8 for its weights), the memberships (4 per set and input), plus a part that does
+    # not depend on m
     def law(m):
         N = m**4
-        return sum(m**k for k in range(1, 5)) + 2 * N + 2 * (4 * N + 8) + 4 * 4 * m
+        return (m + m**2 + m**3) + 2 * (m**3 + m**2 + m + 1) + 2 * (m + N + 8) + 4 * 4 * m
     rest = {m: counts[m]["mul"] - law(m) for m in counts}
     assert rest[3] == rest[4] == rest[5] > 0
-    additions = {m: counts[m]["add"] - (2 * m**4 + 8 * m**4 + 4 * 4 * m) for m in counts}
+    # fused multiply-adds: the other terms of w^T theta (N - 1) and the step of theta (N), per subsystem
+    fused = {m: counts[m]["fma"] - 2 * (2 * m**4 - 1) for m in counts}
+    assert fused[3] == fused[4] == fused[5] >= 0
+    additions = {m: counts[m]["add"] - 4 * 4 * m for m in counts}  # 4 per set and input in the memberships
     assert additions[3] == additions[4] == additions[5] > 0
 
 
