@@ -7,7 +7,7 @@ are read off the code; bytes are the loads and stores of float64 the code issues
 of it L1- or L2-resident). "After" rates are measured here: each part's compiled helper in a
 loop on the data of a real run, best of several. "Before" rates are the profile of the kernel
 before the issue (docs/performance.md, "What the profile shows": the kernel timed with one part
-removed at a time), with the counts of that code.
+removed at a time), with the counts of that code; its scalar rest is the PID kernel of that code.
 
     python benchmarks/roofline.py [--quick]
 
@@ -56,7 +56,8 @@ BEFORE = {  # part: (flops per step, bytes per step, seconds per run), docs/perf
     "firing strengths (5 + 25 + 125 + 625)": (4 * 780, 4 * 780 * 16, 1.1e-3),
     "w^T theta, w^T w', theta step (dots)": (4 * 2 * 1250 + 3 * 1250 + 10000, (4 * 2 + 3) * 625 * 16 + 2 * 625 * 6 * 8,
                                               1.6e-3),
-    "plant, faults, references, filter, RK4, metrics": (600, 2000, 0.8e-3 + 2000 * 0.6e-6),
+    # the PID kernel of the code before the issue (1.69 ms, measured with it, docs/performance.md)
+    "plant, faults, references, filter, RK4, metrics": (600, 2000, 1.69e-3),
 }
 KERNEL_BEFORE = (28194, 6.45e-3)  # flops per step, seconds per run (docs/performance.md)
 
