@@ -6,6 +6,11 @@ without importing the engine, which imports them.
 """
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
+    from .engine import RunControl, compile_scenario, simulate, simulate_batch
+    from .result import RunSummary, SimulationResult, metrics_frame
 
 _ENTRIES = {"RunControl": "engine", "compile_scenario": "engine", "simulate": "engine", "simulate_batch": "engine",
             "RunSummary": "result", "SimulationResult": "result", "metrics_frame": "result"}
