@@ -113,3 +113,54 @@ def test_unmanaged_refuses_what_it_cannot_view():
 
     with pytest.raises(numba.core.errors.TypingError):
         scalar(1.0)
+
+
+# --- the arithmetic intrinsics and the per-run views of the lanes ------------------------------
+
+def test_fused_multiply_add_rounds_once():
+    """``fused_multiply_add(a, b, c)`` is ``a * b + c`` computed exactly and rounded once: checked
+    against exact rational arithmetic, on cases where rounding the product first differs."""
+    from fractions import Fraction
+
+    from fuzzyftc.simulation.numba_internals import fused_multiply_add
+
+    @numba.njit
+    def fma_all(a, b, c, out):
+        for r in range(a.shape[0]):
+            out[r] = fused_multiply_add(a[r], b[r], c[r])
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=2000), rng.normal(size=2000)
+    c = -(a * b) + rng.normal(size=2000) * 1e-17  # cancellation: the exact product matters
+    out = np.empty_like(a)
+    fma_all(a, b, c, out)
+    exact = np.array([float(Fraction(x) * Fraction(y) + Fraction(z)) for x, y, z in zip(a, b, c)])
+    assert np.array_equal(out, exact)
+    assert np.count_nonzero(out != a * b + c) > 1000  # two roundings give other numbers
+
+
+def test_float_from_bits_and_lane_view():
+    from fuzzyftc.simulation.numba_internals import float_from_bits, lane_view
+
+    @numba.njit
+    def from_bits(bits):
+        return float_from_bits(bits)
+
+    for value in (1.0, -2.5, 2.0**-1074, np.inf):
+        assert from_bits(np.array(value).view(np.int64).item()) == value
+
+    # three runs stacked, the run first: a scalar field becomes a 1-D array, an array gains an axis
+    stacked = Outer(inner=Inner(values=np.arange(12.0).reshape(3, 4), scale=np.array([0.5, 1.5, 2.5])),
+                    matrix=np.arange(24.0).reshape(3, 2, 4), flag=np.array([True, False, True]))
+
+    @numba.njit
+    def read(structure, lane):
+        view = lane_view(structure, lane)  # the structure of one run, same named tuple types
+        view.inner.values[1] = -1.0  # writes go through to the stacked arrays
+        return view.inner.values.sum(), view.inner.scale, view.flag, view.matrix[1, 2], view.matrix.shape[1]
+
+    for lane in range(3):
+        total, scale, flag, entry, width = read(stacked, lane)
+        assert stacked.inner.values[lane, 1] == -1.0
+        assert total == stacked.inner.values[lane].sum() and scale == stacked.inner.scale[lane]
+        assert flag == stacked.flag[lane] and entry == stacked.matrix[lane, 1, 2] and width == 4
