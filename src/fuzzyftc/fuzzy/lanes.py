@@ -59,11 +59,13 @@ class FuzzyLanes(NamedTuple):
 
 
 def pack_lanes(approximators) -> FuzzyLanes:
-    """:class:`FuzzyLanes` from the :class:`~fuzzyftc.fuzzy.adaptive.FuzzyApproximator` of each run
-    (shared basis, the same layout in every run)."""
+    """:class:`FuzzyLanes` from the :class:`~fuzzyftc.fuzzy.adaptive.FuzzyApproximator` of each of
+    :data:`LANES` runs (shared basis, the same layout in every run)."""
+    lanes = len(approximators)
+    if lanes != LANES:
+        raise ValueError(f"pack_lanes: {lanes} runs, the loops are written for {LANES} (pad the group)")
     first = approximators[0]
     d = int(first.n_inputs[0])
-    lanes = len(approximators)
     n_rules = first.theta.shape[1]
     m = first.centers.shape[2]
     block = n_rules // int(first.n_sets[0, d - 1])
