@@ -12,11 +12,13 @@ a constant): the error vector ``[e, e', ..., e^(n-1)]`` (5)-(7) needs them exact
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import numba
 import numpy as np
 
-KINDS = ("sine", "constant")
+Kind = Literal["sine", "constant"]
+KINDS = get_args(Kind)
 SINE, CONSTANT = range(2)
 # columns of the packed (q, 5) reference array
 KIND, AMPLITUDE, FREQUENCY, PHASE, OFFSET = range(5)
@@ -28,11 +30,15 @@ def pack_references(reference, q: int) -> np.ndarray:
     def per_output(value):
         return list(value) if isinstance(value, list) else [value] * q
 
-    return np.column_stack([
-        [KINDS.index(k) for k in per_output(reference.kind)],
-        per_output(reference.amplitude), per_output(reference.frequency),
-        per_output(reference.phase), per_output(reference.offset),
-    ]).astype(np.float64)
+    return np.column_stack(
+        [
+            [KINDS.index(k) for k in per_output(reference.kind)],
+            per_output(reference.amplitude),
+            per_output(reference.frequency),
+            per_output(reference.phase),
+            per_output(reference.offset),
+        ]
+    ).astype(np.float64)
 
 
 @numba.njit(cache=True, inline="always")

@@ -22,7 +22,7 @@ States integrated by the loop: ``integral`` (I, q), ``derivative_filter`` (w, q)
 from __future__ import annotations
 
 import math
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -30,7 +30,8 @@ from pydantic import Field, model_validator
 from ..config_types import Positive, RealOrList
 from .base import Controller, ControllerConfig, StateBlock, per_subsystem
 
-ANTI_WINDUP = ("back-calculation", "clamping", "none")
+AntiWindup = Literal["back-calculation", "clamping", "none"]
+ANTI_WINDUP = get_args(AntiWindup)
 BACK_CALCULATION, CLAMPING, NO_ANTI_WINDUP = range(3)
 
 
@@ -43,10 +44,12 @@ class PidConfig(ControllerConfig):
     ki: RealOrList = Field(50.0, description="integral gain, >= 0")
     kd: RealOrList = Field(20.0, description="derivative gain, >= 0")
     derivative_filter: Positive = Field(50.0, description="bandwidth N of the derivative's first-order filter [rad/s]")
-    anti_windup: Literal[ANTI_WINDUP] = Field("back-calculation", description="what the integrator does while the "
-                                                                              "actuator limit saturates the command")
-    tracking_time: Positive | None = Field(None, description="back-calculation time constant T_t [s]; none: "
-                                                             "sqrt(kd/ki)")
+    anti_windup: AntiWindup = Field(
+        "back-calculation", description="what the integrator does while the actuator limit saturates the command"
+    )
+    tracking_time: Positive | None = Field(
+        None, description="back-calculation time constant T_t [s]; none: sqrt(kd/ki)"
+    )
 
     @model_validator(mode="after")
     def _non_negative_gains(self):
@@ -108,9 +111,17 @@ class Pid(Controller):
         q = plant.q
         kp, ki, kd = (per_subsystem(getattr(config, key), q) for key in ("kp", "ki", "kd"))
         rate = [1.0 / _tracking_time(p, i, d, config.tracking_time) for p, i, d in zip(kp, ki, kd)]
-        return PidData(offsets=np.asarray(plant.offsets, np.int64), kp=kp, ki=ki, kd=kd,
-                       bandwidth=float(config.derivative_filter), anti_windup=ANTI_WINDUP.index(config.anti_windup),
-                       tracking_rate=np.asarray(rate), limit=scenario.actuator_limits(q), derivative=np.zeros(q))
+        return PidData(
+            offsets=np.asarray(plant.offsets, np.int64),
+            kp=kp,
+            ki=ki,
+            kd=kd,
+            bandwidth=float(config.derivative_filter),
+            anti_windup=ANTI_WINDUP.index(config.anti_windup),
+            tracking_rate=np.asarray(rate),
+            limit=scenario.actuator_limits(q),
+            derivative=np.zeros(q),
+        )
 
     @staticmethod
     def output(data, stage, h, t, z, uf, yd, states, rates, u, plant):
@@ -132,7 +143,6 @@ class Pid(Controller):
             rates[q + i] = data.bandwidth * (e - filtered)
             if stage == 0:
                 data.derivative[i] = derivative
-
 
     @staticmethod
     def log(data, states, out):

@@ -71,9 +71,14 @@ from .numba_internals import unmanaged
 from .structures import (CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME,
                          OUTCOME, PLANT_ERROR, PROGRESS, STATUS_EVERY, UNWRITTEN_BITS, Work)
 
-# No reassociation, contraction or signed-zero liberties: reassociated reductions come out in
-# whatever order LLVM picks for the loop at hand, which a run in the lanes of a batch cannot
-# reproduce (see the module docstring).
+# No fast-math flags at all. Reassociation is out because with it LLVM's choice of vector width
+# for a reduction differed between the loop compiled in memory and the same loop loaded from
+# Numba's disk cache, so a run's bits depended on whether the cache was warm
+# (tests/test_determinism.py checks both ways agree). Contraction of a*b + c into FMAs is out too:
+# LLVM fuses where it likes, which differs between this loop and the lanes loop of a batch
+# (:mod:`fuzzyftc.simulation.lanes`); the fused multiply-adds the long sums need are written out
+# instead (:func:`~fuzzyftc.simulation.numba_internals.fused_multiply_add`). No-NaN/no-inf
+# assumptions stay out, so divergence checks stay exact.
 FASTMATH = False
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 
