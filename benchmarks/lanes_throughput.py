@@ -3,13 +3,13 @@ and 2 threads for the code before the issue, the per-run batch path and the lane
 single-run kernel time before and after; the distance to the 512-bit arithmetic limit; the start
 of a second `fuzzyftc run` and where its time goes.
 
-"Before" is the package as it was before the issue's changes (``--baseline``, a git revision,
-default the commit the issue started from), extracted with ``git archive`` into a temporary
-folder and run in a child process with that folder first on ``sys.path`` (its kernel compiles
-there once, about a minute). Every configuration runs in a fresh child process, interleaved,
+"Before" is the package as it was before the issue's changes (:data:`BASELINES`: the commit the
+issue started from, and the same code without fast-math reassociation), each extracted with
+``git archive`` into a temporary folder and run in a child process with that folder first on
+``sys.path`` (its kernel compiles there once, about a minute). Every configuration runs in a fresh child process, interleaved,
 best of ``--repeats``.
 
-    python benchmarks/lanes_throughput.py            # about 5 minutes on 2 busy cores
+    python benchmarks/lanes_throughput.py            # about 8 minutes on 2 busy cores
     python benchmarks/lanes_throughput.py --quick    # fewer runs, no baseline (CI smoke test)
 
 Writes benchmarks/results/lanes_throughput.json.
@@ -29,8 +29,10 @@ from results_io import save
 
 HERE = Path(__file__).parent
 ROOT = HERE.parent
-#: the commit issue 11 started from (the kernel of docs/performance.md's earlier sections)
-BASELINE = "7c397c5"
+#: the code to compare with: the commit issue 11 started from (the kernel of docs/performance.md's
+#: earlier sections, fast-math with reassociation), and main's fix of the cache determinism bug
+#: (the same arithmetic with contraction only): the second isolates the cost of dropping reassociation
+BASELINES = {"7c397c5": "before (reassoc)", "af07e77": "before, no reassoc"}
 #: paper-case3 per RK4 step after the issue (see benchmarks/roofline.py for the count by part)
 FLOPS_PER_STEP_AFTER = 28538
 #: one core: 2 FMA units x 8 float64 lanes (512 bits) x 2 flops x 2.6 GHz
@@ -129,24 +131,26 @@ def child_start_phases(out: str) -> dict:
     return marks
 
 
-def main(quick: bool = False, baseline: str = BASELINE, repeats: int = 3) -> dict:
+def main(quick: bool = False, repeats: int = 3) -> dict:
     runs = 16 if quick else 128
     repeats = 1 if quick else repeats
-    out: dict = {"runs": runs, "repeats": repeats, "baseline": None if quick else baseline, "rows": []}
+    out: dict = {"runs": runs, "repeats": repeats, "baselines": {} if quick else BASELINES, "rows": []}
     with tempfile.TemporaryDirectory() as tmp:
         paths = {"after": None}
-        if not quick:
-            paths["before"] = extract_baseline(baseline, Path(tmp))
-            if paths["before"] is None:
-                print(f"baseline {baseline}: not available (no git checkout); measuring the new code only")
-                del paths["before"]
+        for revision, label in ({} if quick else BASELINES).items():
+            folder = Path(tmp) / revision
+            folder.mkdir()
+            paths[label] = extract_baseline(revision, folder)
+            if paths[label] is None:
+                print(f"baseline {revision}: not available (no git checkout); not measured")
+                del paths[label]
         configs = [(label, lanes) for label in paths for lanes in ((False, True) if label == "after" else (False,))]
         for workers in (1, 2):
             for label, lanes in configs:
                 row = run_child(["throughput", str(runs), str(workers), str(int(lanes)), str(repeats)], paths[label])
                 row["code"] = label
                 out["rows"].append(row)
-                print(f"{label:6s} {'lanes  ' if lanes else 'per-run'} {workers} thread{'s' if workers > 1 else ' '}: "
+                print(f"{label:18s} {'lanes  ' if lanes else 'per-run'} {workers} thread{'s' if workers > 1 else ' '}: "
                       f"{row['runs_per_second']:7.1f} runs/s   single run (kernel) {row['single_kernel_s'] * 1e3:.2f} ms",
                       flush=True)
         out["start"] = start_time(Path(tmp))
@@ -162,15 +166,16 @@ def main(quick: bool = False, baseline: str = BASELINE, repeats: int = 3) -> dic
     out["distance_to_512_limit"] = limit / best_after
     print(f"\n512-bit arithmetic limit on 2 cores: {limit:.0f} runs/s ({FLOPS_PER_STEP_AFTER} flops per step at "
           f"{PEAK_512_PER_CORE / 1e9:.1f} GFLOP/s per core); the best batch path is {limit / best_after:.1f}x below it")
-    before = rate("before", False, 2)
-    if before:
+    singles = {r["code"]: r["single_kernel_s"] for r in rows if r["workers"] == 1 and not r["lanes"]}
+    for label in BASELINES.values():
+        before = rate(label, False, 2)
+        if not before:
+            continue
         for lanes in (False, True):
             ratio = rate("after", lanes, 2) / before
-            out[f"speedup_{'lanes' if lanes else 'per_run'}_2_threads"] = ratio
-            print(f"2 threads, {'lanes' if lanes else 'per-run'} path over the code before: {ratio:.2f}x (target >= 3x)")
-        singles = {r["code"]: r["single_kernel_s"] for r in rows if r["workers"] == 1 and not r["lanes"]}
-        print(f"single run (kernel, metrics only): before {singles['before'] * 1e3:.2f} ms, "
-              f"after {singles['after'] * 1e3:.2f} ms")
+            out[f"speedup_{'lanes' if lanes else 'per_run'}_2_threads_over_{label}"] = ratio
+            print(f"2 threads, {'lanes' if lanes else 'per-run'} path over {label}: {ratio:.2f}x (target >= 3x)")
+    print("single run (kernel, metrics only): " + ", ".join(f"{code} {s * 1e3:.2f} ms" for code, s in singles.items()))
     start = out["start"]
     print(f"`fuzzyftc run paper-case3`: first {start['first_wall_s']:.2f} s, second {start['second_wall_s']:.2f} s "
           "(target < 2 s); in one more process:")
@@ -190,5 +195,4 @@ if __name__ == "__main__":
         else:
             print(json.dumps(child_start_phases(sys.argv[i + 2])))
     else:
-        revision = sys.argv[sys.argv.index("--baseline") + 1] if "--baseline" in sys.argv else BASELINE
-        main(quick="--quick" in sys.argv, baseline=revision)
+        main(quick="--quick" in sys.argv)
