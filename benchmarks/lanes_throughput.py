@@ -6,8 +6,8 @@ of a second `fuzzyftc run` and where its time goes.
 "Before" is the package as it was before the issue's changes (:data:`BASELINES`: the commit the
 issue started from, and the same code without fast-math reassociation), each extracted with
 ``git archive`` into a temporary folder and run in a child process with that folder first on
-``sys.path`` (its kernel compiles there once, about a minute). Every configuration runs in a fresh child process, interleaved,
-best of ``--repeats``.
+``sys.path`` (its kernel compiles there once, about a minute). Every configuration runs in a
+fresh child process, interleaved, best of ``--repeats``.
 
     python benchmarks/lanes_throughput.py            # about 8 minutes on 2 busy cores
     python benchmarks/lanes_throughput.py --quick    # fewer runs, no baseline (CI smoke test)
@@ -103,8 +103,8 @@ def child_start_phases(out: str) -> dict:
     """What a `fuzzyftc run paper-case3` does, timed phase by phase in this fresh process."""
     marks = {}
     t0 = time.perf_counter()
-    import fuzzyftc.cli  # noqa: F401  (what the command imports before it starts)
     import fuzzyftc
+    import fuzzyftc.cli
     marks["import fuzzyftc and its CLI"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     sc = fuzzyftc.load_scenario("paper-case3")
@@ -151,13 +151,15 @@ def main(quick: bool = False, repeats: int = 3) -> dict:
                 row["code"] = label
                 out["rows"].append(row)
                 print(f"{label:18s} {'lanes  ' if lanes else 'per-run'} {workers} thread{'s' if workers > 1 else ' '}: "
-                      f"{row['runs_per_second']:7.1f} runs/s   single run (kernel) {row['single_kernel_s'] * 1e3:.2f} ms",
+                      f"{row['runs_per_second']:7.1f} runs/s   "
+                      f"single run (kernel) {row['single_kernel_s'] * 1e3:.2f} ms",
                       flush=True)
         out["start"] = start_time(Path(tmp))
     rows = out["rows"]
 
     def rate(code, lanes, workers):
-        match = [r["runs_per_second"] for r in rows if r["code"] == code and r["lanes"] == lanes and r["workers"] == workers]
+        match = [r["runs_per_second"] for r in rows
+                 if r["code"] == code and r["lanes"] == lanes and r["workers"] == workers]
         return match[0] if match else None
 
     limit = 2 * PEAK_512_PER_CORE / (FLOPS_PER_STEP_AFTER * 2000)

@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numba
 import numpy as np
-
 from results_io import save
 
 HERE = Path(__file__).parent
@@ -87,7 +86,7 @@ def measure_after(repeats: int) -> dict:
     @numba.njit
     def memberships(ap, z, steps):
         ap = unmanaged(ap)
-        for k in range(steps):
+        for _ in range(steps):
             for stage in range(4):
                 z[0] += 1e-7  # a changing input, so that nothing is hoisted
                 normalized_memberships(z, 4, ap.centers, ap.inverse_widths, ap.n_sets, ap.lower, ap.upper, 0,
@@ -96,7 +95,7 @@ def measure_after(repeats: int) -> dict:
     @numba.njit
     def products(ap, steps):
         ap = unmanaged(ap)
-        for k in range(steps):
+        for _ in range(steps):
             for stage in range(4):
                 rule_products(ap.memberships[stage, 0], 3, ap.n_sets, 0, ap.products[stage, 0])
 
@@ -104,7 +103,7 @@ def measure_after(repeats: int) -> dict:
     def overlaps(ap, steps):
         ap = unmanaged(ap)
         total = 0.0
-        for k in range(steps):
+        for _ in range(steps):
             for stage in range(1, 4):
                 total += basis_overlap(ap.memberships[stage, 0], ap.memberships[stage - 1, 0], 4, ap.n_sets, 0)
         return total
@@ -113,7 +112,7 @@ def measure_after(repeats: int) -> dict:
     def outputs(ap, steps):
         ap = unmanaged(ap)
         total = 0.0
-        for k in range(steps):
+        for _ in range(steps):
             for stage in range(4):
                 for i in range(2):
                     total += fuzzy_output(ap.memberships[stage, 0], 4, ap.n_sets, i, ap.theta[i], ap.scratch)
@@ -123,7 +122,7 @@ def measure_after(repeats: int) -> dict:
     def steps_of_theta(ap, steps):
         ap = unmanaged(ap)
         weights = (0.01 / 6, 0.01 / 3, 0.01 / 3, 0.01 / 6)
-        for k in range(steps):
+        for _ in range(steps):
             approximator_advance(ap, weights)
 
     memberships(ap, z, 1)  # fill the stage memberships with real values first
@@ -165,7 +164,8 @@ def plot(rows: dict, path: Path) -> None:
                        label=f"{when}: {name}")
         flops, nbytes, seconds = rows[when]["kernel"]
         ax.scatter(flops / nbytes, flops * STEPS / seconds / 1e9, marker="*", s=220,
-                   color="k" if when == "after" else "0.6", label=f"{when}: whole kernel ({seconds * 1e3:.2f} ms per run)")
+                   color="k" if when == "after" else "0.6",
+                   label=f"{when}: whole kernel ({seconds * 1e3:.2f} ms per run)")
     if rows.get("lanes_s"):  # the lanes path, per run, from benchmarks/lanes_throughput.py (1 thread)
         flops, nbytes, _ = rows["after"]["kernel"]
         ax.scatter(flops / nbytes, flops * STEPS / rows["lanes_s"] / 1e9, marker="X", s=120, color="C3",
@@ -201,7 +201,8 @@ def main(quick: bool = False) -> dict:
     print(f"{'part':52s} {'flop/step':>9s} {'B/step':>8s} {'flop/B':>7s} {'ms/run':>7s} {'GFLOP/s':>8s}")
     for when in ("before", "after"):
         print(when)
-        for name, (flops, nbytes, seconds) in list(rows[when]["parts"].items()) + [("whole kernel", rows[when]["kernel"])]:
+        entries = list(rows[when]["parts"].items()) + [("whole kernel", rows[when]["kernel"])]
+        for name, (flops, nbytes, seconds) in entries:
             print(f"  {name:50s} {flops:9d} {nbytes:8d} {flops / nbytes:7.2f} {seconds * 1e3:7.3f} "
                   f"{flops * STEPS / seconds / 1e9:8.2f}")
     limit = after_flops * STEPS / ROOFS["512-bit FMA peak"]

@@ -29,7 +29,6 @@ from .adaptive import NO_LEAKAGE, adapted_output, step_weights
 from .basis import shifted_exponent
 from .exponential import exp_nonpositive
 
-
 #: runs in a group: 8 float64 fill a 512-bit register, two 256-bit ones. A constant, so that every
 #: run loop has a trip count LLVM knows (with a count known only at run time it vectorises for
 #: 16 or more iterations and runs 8 in its scalar remainder: measured 3x slower than one run)

@@ -27,9 +27,11 @@ from __future__ import annotations
 import functools
 import math
 import types
+
 import numba
 import numpy as np
 
+from ..controllers.base import controller_advance, controller_output  # replaced per kind (lanes_kernel_for)
 from ..controllers.daffttc import Daffttc
 from ..fuzzy.lanes import LANES, lanes_advance, lanes_approximator_output, lanes_stage, pack_lanes
 from ..metrics import accumulate
@@ -37,8 +39,18 @@ from ..plants.base import PlantData
 from . import kernel as one_run
 from .cache import refresh
 from .numba_internals import lane_view, unmanaged
-from .structures import (CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, OUTCOME, PROGRESS, STATUS_EVERY,
-                         STATUS_SIZE, Work)
+from .structures import (
+    CANCEL,
+    CANCELLED,
+    COMPLETED,
+    CONTINUOUS,
+    DIVERGED,
+    OUTCOME,
+    PROGRESS,
+    STATUS_EVERY,
+    STATUS_SIZE,
+    Work,
+)
 
 RK4_NODES = one_run.RK4_NODES
 
@@ -83,7 +95,8 @@ def lane_work(Z0, n, q, max_order, actuator_faults, sensor_faults):
     size = Z0.shape[0]
     return Work(
         Z=Z0.copy(), Zs=Z0.copy(), dZ=np.zeros((4, size)), z=np.zeros(n), u=np.zeros(q), us=np.zeros(q),
-        ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q), yd=np.zeros((q, max_order + 1)), e_true=np.zeros(q),
+        ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q), yd=np.zeros((q, max_order + 1)),
+        e_true=np.zeros(q),
         x_buffer=np.zeros(n), f_buffer=np.zeros(q), variables=np.zeros(1 + n + q), stack=np.zeros(one_run.MAX_STACK),
         actuator_latch=np.full((actuator_faults, q), np.nan), sensor_latch=np.full(sensor_faults, np.nan),
         same_reference=np.zeros(q, dtype=np.bool_),
