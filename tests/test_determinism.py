@@ -47,6 +47,32 @@ def test_compiled_and_cached_loops_give_the_same_bits(tmp_path):
     assert compiled == cached == [hashlib.sha1(here.x.tobytes()).hexdigest()] * 2
 
 
+RUN_LANES_AND_HASH = """
+import hashlib, fuzzyftc, numpy as np
+base = fuzzyftc.load_scenario("paper-case3", {"sim.T": 2.0, "faults.0.start": 0.5})
+batch = fuzzyftc.simulate_batch([base.replace({"seed": s}) for s in range(8)], keep="metrics", lanes=True)
+print(" ".join(hashlib.sha1(np.concatenate([a.ravel() for a in r.accumulators]).tobytes()).hexdigest()
+               for r in batch))
+"""
+
+
+def test_compiled_and_cached_lanes_give_the_same_bits(tmp_path):
+    # the same for the lanes path of simulate_batch: compiled, loaded from the cache, and each
+    # entry against its run alone (one run per call, in this process)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = [subprocess.run([sys.executable, "-c", RUN_LANES_AND_HASH], env=env, capture_output=True, text=True,
+                           timeout=900) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr
+    assert any((tmp_path / "cache").rglob("*lanes_loop*.nbc"))
+    compiled, cached = (run.stdout.split() for run in runs)
+    base = fuzzyftc.load_scenario("paper-case3", {"sim.T": 2.0, "faults.0.start": 0.5})
+    alone = fuzzyftc.simulate_batch([base.replace({"seed": s}) for s in range(8)], keep="metrics", lanes=False)
+    here = [hashlib.sha1(np.concatenate([a.ravel() for a in r.accumulators]).tobytes()).hexdigest() for r in alone]
+    assert compiled == cached == here
+    assert len(set(here)) == 8  # the seeds give different runs, so the comparison can fail
+
+
 @pytest.mark.parametrize("preset", ["paper-case1", "paper-case3"])
 def test_same_seed_bit_identical(preset):
     sc = fuzzyftc.load_scenario(preset, SHORT)

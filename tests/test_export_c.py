@@ -94,9 +94,10 @@ def test_smc_with_smooth_switching_reproduces_the_kernel_over_20_s(case, tmp_pat
 
 
 def test_default_smc_loop_amplifies_one_ulp_after_the_tested_horizon():
-    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.T": 3.0})
+    # 4 s: the kernel without fast-math (exact IEEE rounding) has the one ulp at 7e-4 after 3 s, 0.15 after 4 s
+    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.T": 4.0})
     spread, since = one_ulp_sensitivity(sc)
-    assert SMC_HORIZON < since < 3.0 and spread > 1e-3  # chaotic, but not before the horizon tested
+    assert SMC_HORIZON < since < 4.0 and spread > 1e-3  # chaotic, but not before the horizon tested
     calm, never = one_ulp_sensitivity(scenario_for("smc", "paper-case1", **{"controller.switching": "tanh"}))
     assert calm < 1e-12 and never == math.inf
 
@@ -177,14 +178,19 @@ def test_counted_operations_follow_the_laws_loops(tmp_path):
         counts[m] = mean
         assert largest["exp"] == mean["exp"] == 4 * m  # one exponential per set, once: the basis is shared
         assert mean["sin"] == mean["cos"] == 2 and mean["tanh"] == mean["sqrt"] == 0
-    # multiplications: the basis chain sum_k m^k, w^T theta (2 N), theta += sum of 4 stage terms
-    # (2 (4 N + 8)), the memberships (4 per set and input), plus a part that does not depend on m
+    # multiplications: the products of the first three inputs (m + m^2 + m^3), per subsystem the
+    # first term of each contraction of w^T theta (m^3 + m^2 + m + 1) and the Euler step of theta
+    # (m + N, and 8 for its weights), the memberships (4 per set and input), plus a part that does
+    # not depend on m
     def law(m):
         N = m**4
-        return sum(m**k for k in range(1, 5)) + 2 * N + 2 * (4 * N + 8) + 4 * 4 * m
+        return (m + m**2 + m**3) + 2 * (m**3 + m**2 + m + 1) + 2 * (m + N + 8) + 4 * 4 * m
     rest = {m: counts[m]["mul"] - law(m) for m in counts}
     assert rest[3] == rest[4] == rest[5] > 0
-    additions = {m: counts[m]["add"] - (2 * m**4 + 8 * m**4 + 4 * 4 * m) for m in counts}
+    # fused multiply-adds: the other terms of w^T theta (N - 1) and the step of theta (N), per subsystem
+    fused = {m: counts[m]["fma"] - 2 * (2 * m**4 - 1) for m in counts}
+    assert fused[3] == fused[4] == fused[5] >= 0
+    additions = {m: counts[m]["add"] - 4 * 4 * m for m in counts}  # 4 per set and input in the memberships
     assert additions[3] == additions[4] == additions[5] > 0
 
 
