@@ -20,8 +20,15 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from ..config_types import NonNegative, Positive, Real
-from ..fuzzy.adaptive import (LEAKAGES, FuzzyApproximator, approximator_advance, approximator_output,
-                              pack_approximator, theta_norm)
+from ..fuzzy.adaptive import (
+    LEAKAGES,
+    FuzzyApproximator,
+    Leakage,
+    approximator_advance,
+    approximator_output,
+    pack_approximator,
+    theta_norm,
+)
 from .base import Controller, ControllerConfig, tracking_error
 from .error_dynamics import resolve_gains, resolve_lyapunov, sliding_gains, sliding_variable
 
@@ -31,14 +38,22 @@ class AdaptiveFuzzyConfig(ControllerConfig):
     the adaptation gain and the robust options of :mod:`fuzzyftc.fuzzy.adaptive`."""
 
     kind: Literal["adaptive-fuzzy"] = "adaptive-fuzzy"
-    K: list[Any] | None = Field(None, description="error dynamics [k_n, ..., k_1] of eq. (26), Hurwitz; a list per "
-                                "subsystem, or none for an n-fold pole at -0.75 (the A2 study)")
-    Q: Any = Field(10.0, description="Lyapunov Q of eq. (27): a number q for q I, a matrix, or one per subsystem; "
-                                     "symmetric positive definite")
+    K: list[Any] | None = Field(
+        None,
+        description="error dynamics [k_n, ..., k_1] of eq. (26), Hurwitz; a list per "
+        "subsystem, or none for an n-fold pole at -0.75 (the A2 study)",
+    )
+    Q: Any = Field(
+        10.0,
+        description="Lyapunov Q of eq. (27): a number q for q I, a matrix, or one per subsystem; "
+        "symmetric positive definite",
+    )
     gamma: Positive = Field(2.0, description="adaptation gain of theta, eq. (16) (Table 3)")
     theta0: Real = Field(0.0, description="initial rule conclusions theta(0) (Table 3)")
-    leakage: Literal[LEAKAGES] = Field("none", description="robust modification of the adaptive laws: sigma- or "
-                                                           "e-modification (Ioannou and Sun, ch. 8)")
+    leakage: Leakage = Field(
+        "none",
+        description="robust modification of the adaptive laws: sigma- or e-modification (Ioannou and Sun, ch. 8)",
+    )
     leakage_gain: NonNegative = Field(0.0, description="sigma of the sigma-modification or nu of the e-modification")
     theta_radius: Positive | None = Field(None, description="projection of each theta onto the ball of this radius")
     dead_zone: NonNegative = Field(0.0, description="no adaptation while |s| is below this")
@@ -48,8 +63,10 @@ class AdaptiveFuzzyConfig(ControllerConfig):
         if self.leakage != "none" and self.leakage_gain <= 0:
             raise ValueError(f"leakage = {self.leakage!r} needs leakage_gain > 0")
         if self.leakage == "none" and self.leakage_gain > 0:
-            raise ValueError(f"leakage_gain = {self.leakage_gain} has no effect with leakage = 'none' "
-                             f"(allowed leakages: {', '.join(LEAKAGES)})")
+            raise ValueError(
+                f"leakage_gain = {self.leakage_gain} has no effect with leakage = 'none' "
+                f"(allowed leakages: {', '.join(LEAKAGES)})"
+            )
         return self
 
 
@@ -64,8 +81,16 @@ class AdaptiveFuzzyData(NamedTuple):
 
 def pack_fuzzy_law(config, scenario, plant) -> tuple[FuzzyApproximator, np.ndarray]:
     """The approximator and ``P_i B_i`` of a fuzzy controller's resolved section."""
-    approximator = pack_approximator(scenario.fuzzy, plant, config.gamma, config.theta0, config.leakage,
-                                     config.leakage_gain, config.theta_radius, config.dead_zone)
+    approximator = pack_approximator(
+        scenario.fuzzy,
+        plant,
+        config.gamma,
+        config.theta0,
+        config.leakage,
+        config.leakage_gain,
+        config.theta_radius,
+        config.dead_zone,
+    )
     return approximator, sliding_gains(config.K, config.Q, plant.orders)
 
 
@@ -84,9 +109,14 @@ class AdaptiveFuzzy(Controller):
 
     def pack(self, config, scenario, plant):
         approximator, p_last = pack_fuzzy_law(config, scenario, plant)
-        return AdaptiveFuzzyData(approximator=approximator, p_last=p_last, orders=np.asarray(plant.orders, np.int64),
-                                 offsets=np.asarray(plant.offsets, np.int64), error=np.zeros(max(plant.orders)),
-                                 sliding=np.zeros(plant.q))
+        return AdaptiveFuzzyData(
+            approximator=approximator,
+            p_last=p_last,
+            orders=np.asarray(plant.orders, np.int64),
+            offsets=np.asarray(plant.offsets, np.int64),
+            error=np.zeros(max(plant.orders)),
+            sliding=np.zeros(plant.q),
+        )
 
     @staticmethod
     def output(data, stage, h, t, z, uf, yd, states, rates, u, plant):

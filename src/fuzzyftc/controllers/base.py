@@ -39,8 +39,9 @@ specialisation of the loop per controller kind with that kind's functions inline
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, ClassVar
+from typing import ClassVar
 
 import numba
 import numpy as np

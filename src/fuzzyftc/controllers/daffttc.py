@@ -43,8 +43,15 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from ..config_types import NonNegative, Positive, Real
-from ..fuzzy.adaptive import (E_MODIFICATION, LEAKAGES, SIGMA_MODIFICATION, FuzzyApproximator, approximator_advance,
-                              approximator_output, theta_norm)
+from ..fuzzy.adaptive import (
+    E_MODIFICATION,
+    LEAKAGES,
+    SIGMA_MODIFICATION,
+    FuzzyApproximator,
+    approximator_advance,
+    approximator_output,
+    theta_norm,
+)
 from .adaptive_fuzzy import AdaptiveFuzzy, AdaptiveFuzzyConfig, pack_fuzzy_law
 from .base import StateBlock, finite_or_inf, tracking_error
 from .error_dynamics import sliding_variable
@@ -66,8 +73,10 @@ class DaffttcConfig(AdaptiveFuzzyConfig):
     delta0: Positive = Field(1.5, description="decay rate of sigma, eq. (18) (Table 3, A3)")
     eps_hat0: NonNegative = Field(0.0, description="initial eps_hat (Table 3)")
     sigma0: Real = Field(1.5, description="initial sigma (Table 3)")
-    robust_term: Switching = Field("sign", description="switching function of the robust term (15): the "
-                                                                "paper's sign, or sat/tanh with a boundary layer")
+    robust_term: Switching = Field(
+        "sign",
+        description="switching function of the robust term (15): the paper's sign, or sat/tanh with a boundary layer",
+    )
     # see docs/reproduction.md: 0.05 still chatters at dt = 0.01
     boundary_width: Positive = Field(2.0, description="boundary-layer width phi of sat/tanh")
     eps_hat_max: Positive | None = Field(None, description="projection of eps_hat onto [0, eps_hat_max]")
@@ -114,12 +123,20 @@ class Daffttc(AdaptiveFuzzy):
         approximator, p_last = pack_fuzzy_law(config, scenario, plant)
         q = plant.q
         return DaffttcData(
-            approximator=approximator, p_last=p_last, orders=np.asarray(plant.orders, np.int64),
-            offsets=np.asarray(plant.offsets, np.int64), eta=np.full(q, config.eta), delta0=np.full(q, config.delta0),
-            robust_kind=SWITCHING.index(config.robust_term), boundary_width=float(config.boundary_width),
-            leakage=LEAKAGES.index(config.leakage), leakage_gain=float(config.leakage_gain),
-            eps_hat_max=finite_or_inf(config.eps_hat_max), dead_zone=float(config.dead_zone),
-            error=np.zeros(max(plant.orders)), sliding=np.zeros(q),
+            approximator=approximator,
+            p_last=p_last,
+            orders=np.asarray(plant.orders, np.int64),
+            offsets=np.asarray(plant.offsets, np.int64),
+            eta=np.full(q, config.eta),
+            delta0=np.full(q, config.delta0),
+            robust_kind=SWITCHING.index(config.robust_term),
+            boundary_width=float(config.boundary_width),
+            leakage=LEAKAGES.index(config.leakage),
+            leakage_gain=float(config.leakage_gain),
+            eps_hat_max=finite_or_inf(config.eps_hat_max),
+            dead_zone=float(config.dead_zone),
+            error=np.zeros(max(plant.orders)),
+            sliding=np.zeros(q),
         )
 
     @staticmethod

@@ -52,7 +52,7 @@ from __future__ import annotations
 import functools
 import json
 import math
-from typing import NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numba
 import numpy as np
@@ -61,7 +61,8 @@ from ..plants import get_plant
 from ..simulation.numba_internals import fused_multiply_add
 from .basis import basis_overlap, clip_bounds, fuzzy_output, normalized_memberships, rule_products
 
-LEAKAGES = ("none", "sigma", "e")
+Leakage = Literal["none", "sigma", "e"]
+LEAKAGES = get_args(Leakage)
 NO_LEAKAGE, SIGMA_MODIFICATION, E_MODIFICATION = range(3)
 #: fuzzy input source of the subsystem's own filtered control ``u_fi`` (A4)
 FILTERED_CONTROL = -1
@@ -139,25 +140,50 @@ class FuzzyConfigView:
         self.__dict__.update(values)
 
 
-def pack_approximator(fuzzy, plant, gamma: float, theta0: float, leakage: str = "none",
-                      leakage_gain: float = 0.0, theta_radius: float | None = None,
-                      dead_zone: float = 0.0) -> FuzzyApproximator:
+def pack_approximator(
+    fuzzy,
+    plant,
+    gamma: float,
+    theta0: float,
+    leakage: str = "none",
+    leakage_gain: float = 0.0,
+    theta_radius: float | None = None,
+    dead_zone: float = 0.0,
+) -> FuzzyApproximator:
     """A fresh approximator (``theta = theta0``) for the resolved ``[fuzzy]`` section."""
     sources, n_inputs, n_sets, centers, inverse_widths, lower, upper, n_rules = _basis_arrays(
-        fuzzy.model_dump_json(), plant.name)
+        fuzzy.model_dump_json(), plant.name
+    )
     q, d = sources.shape
     # one basis serves every subsystem when all have the same inputs and sets (no u_fi input)
     shared = fuzzy.inputs == "state"
     b = 1 if shared else q
     return FuzzyApproximator(
-        sources=sources, n_inputs=n_inputs, n_sets=n_sets, centers=centers, inverse_widths=inverse_widths,
-        lower=lower, upper=upper, shared=bool(shared), gamma=np.full(q, float(gamma)),
-        theta=np.full((q, n_rules), float(theta0)), memberships=np.zeros((4, b, d, centers.shape[2])),
-        products=np.zeros((4, b, n_rules // int(n_sets[0, d - 1]))), rate=np.zeros((4, q)), leak=np.zeros((4, q)),
-        alpha=np.ones((4, q)), beta=np.zeros((4, 4, q)), overlap=np.zeros((4, 4, b)),
-        inputs=np.zeros(d), scratch=np.zeros(n_rules), step=np.zeros(4), outputs=np.zeros(q),
-        leakage=LEAKAGES.index(leakage), leakage_gain=float(leakage_gain),
-        theta_radius=math.inf if theta_radius is None else float(theta_radius), dead_zone=float(dead_zone),
+        sources=sources,
+        n_inputs=n_inputs,
+        n_sets=n_sets,
+        centers=centers,
+        inverse_widths=inverse_widths,
+        lower=lower,
+        upper=upper,
+        shared=bool(shared),
+        gamma=np.full(q, float(gamma)),
+        theta=np.full((q, n_rules), float(theta0)),
+        memberships=np.zeros((4, b, d, centers.shape[2])),
+        products=np.zeros((4, b, n_rules // int(n_sets[0, d - 1]))),
+        rate=np.zeros((4, q)),
+        leak=np.zeros((4, q)),
+        alpha=np.ones((4, q)),
+        beta=np.zeros((4, 4, q)),
+        overlap=np.zeros((4, 4, b)),
+        inputs=np.zeros(d),
+        scratch=np.zeros(n_rules),
+        step=np.zeros(4),
+        outputs=np.zeros(q),
+        leakage=LEAKAGES.index(leakage),
+        leakage_gain=float(leakage_gain),
+        theta_radius=math.inf if theta_radius is None else float(theta_radius),
+        dead_zone=float(dead_zone),
     )
 
 
@@ -173,8 +199,9 @@ def approximator_output(ap, i, stage, h, z, uf, s):
             src = ap.sources[i, j]
             ap.inputs[j] = z[src] if src >= 0 else uf[i]
         memberships = ap.memberships[stage, b]
-        normalized_memberships(ap.inputs, d, ap.centers, ap.inverse_widths, ap.n_sets, ap.lower, ap.upper, i,
-                               memberships)  # eq. (10), per input
+        normalized_memberships(
+            ap.inputs, d, ap.centers, ap.inverse_widths, ap.n_sets, ap.lower, ap.upper, i, memberships
+        )  # eq. (10), per input
         rule_products(memberships, d - 1, ap.n_sets, i, ap.products[stage, b])
         stage_overlaps(ap, i, b, stage)
     w_theta = fuzzy_output(ap.memberships[stage, b], ap.n_inputs[i], ap.n_sets, i, ap.theta[i], ap.scratch)
@@ -187,8 +214,9 @@ def stage_overlaps(ap, i, b, stage):
     before without leakage, all of them with it."""
     first = stage - 1 if ap.leakage == NO_LEAKAGE else 0
     for j in range(max(first, 0), stage):
-        ap.overlap[stage, j, b] = basis_overlap(ap.memberships[stage, b], ap.memberships[j, b], ap.n_inputs[i],
-                                                ap.n_sets, i)
+        ap.overlap[stage, j, b] = basis_overlap(
+            ap.memberships[stage, b], ap.memberships[j, b], ap.n_inputs[i], ap.n_sets, i
+        )
 
 
 @numba.njit(cache=True, inline="always")

@@ -346,19 +346,23 @@ class FuzzyBasis:
         theta = np.ascontiguousarray(theta, dtype=np.float64)
         if theta.shape != (self.n_rules,):
             raise ValueError(f"expected {self.n_rules} rule conclusions, got shape {theta.shape}")
-        return float(fuzzy_output(self.memberships(z), self.n_inputs, self.n_sets[None, :], 0, theta,
-                                  np.empty(self.n_rules)))
+        return float(
+            fuzzy_output(self.memberships(z), self.n_inputs, self.n_sets[None, :], 0, theta, np.empty(self.n_rules))
+        )
 
     def overlap(self, z_a, z_b) -> float:
         """``w(z_a)^T w(z_b)`` as the compiled loop computes it (:func:`basis_overlap`)."""
-        return float(basis_overlap(self.memberships(z_a), self.memberships(z_b), self.n_inputs,
-                                   self.n_sets[None, :], 0))
+        return float(
+            basis_overlap(self.memberships(z_a), self.memberships(z_b), self.n_inputs, self.n_sets[None, :], 0)
+        )
 
     def evaluate_direct(self, z) -> np.ndarray:
         """Eq. (10) literally: all rule products, then divide by their sum (a test oracle)."""
         grids = np.meshgrid(
-            *[np.exp(-0.5 * ((z[j] - np.asarray(c)) / np.asarray(s)) ** 2)
-              for j, (c, s) in enumerate(zip(self.centers, self.widths))],
+            *[
+                np.exp(-0.5 * ((z[j] - np.asarray(c)) / np.asarray(s)) ** 2)
+                for j, (c, s) in enumerate(zip(self.centers, self.widths))
+            ],
             indexing="ij",
         )
         mu = np.prod(np.stack(grids), axis=0).ravel(order="F")  # first input fastest, as the kernel

@@ -74,13 +74,23 @@ def pack_lanes(approximators) -> FuzzyLanes:
         return np.ascontiguousarray(np.stack([getattr(a, field)[0] for a in approximators], axis=-1))
 
     return FuzzyLanes(
-        sources=np.ascontiguousarray(first.sources[0, :d]), n_sets=np.ascontiguousarray(first.n_sets[0, :d]),
-        centers=last_axis("centers")[:d].copy(), inverse_widths=last_axis("inverse_widths")[:d].copy(),
-        lower=last_axis("lower")[:d].copy(), upper=last_axis("upper")[:d].copy(),
+        sources=np.ascontiguousarray(first.sources[0, :d]),
+        n_sets=np.ascontiguousarray(first.n_sets[0, :d]),
+        centers=last_axis("centers")[:d].copy(),
+        inverse_widths=last_axis("inverse_widths")[:d].copy(),
+        lower=last_axis("lower")[:d].copy(),
+        upper=last_axis("upper")[:d].copy(),
         theta=np.ascontiguousarray(np.stack([a.theta for a in approximators], axis=-1)).reshape(q, n_rules, lanes),
-        inputs=np.zeros((d, lanes)), memberships=np.zeros((4, d, m, lanes)), products=np.zeros((4, block, lanes)),
-        scratch=np.zeros((n_rules, lanes)), clipped=np.zeros(lanes), smallest=np.zeros(lanes),
-        output=np.zeros(lanes), coefficients=np.zeros((4, lanes)), step=np.zeros((4, lanes)), scale=np.zeros(lanes),
+        inputs=np.zeros((d, lanes)),
+        memberships=np.zeros((4, d, m, lanes)),
+        products=np.zeros((4, block, lanes)),
+        scratch=np.zeros((n_rules, lanes)),
+        clipped=np.zeros(lanes),
+        smallest=np.zeros(lanes),
+        output=np.zeros(lanes),
+        coefficients=np.zeros((4, lanes)),
+        step=np.zeros((4, lanes)),
+        scale=np.zeros(lanes),
     )
 
 

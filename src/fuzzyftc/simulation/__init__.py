@@ -12,10 +12,26 @@ if TYPE_CHECKING:  # the same names for static readers (type checkers, the API r
     from .engine import RunControl, compile_scenario, simulate, simulate_batch
     from .result import RunSummary, SimulationResult, metrics_frame
 
-_ENTRIES = {"RunControl": "engine", "compile_scenario": "engine", "simulate": "engine", "simulate_batch": "engine",
-            "RunSummary": "result", "SimulationResult": "result", "metrics_frame": "result"}
+_ENTRIES = {
+    "RunControl": "engine",
+    "compile_scenario": "engine",
+    "simulate": "engine",
+    "simulate_batch": "engine",
+    "RunSummary": "result",
+    "SimulationResult": "result",
+    "metrics_frame": "result",
+}
 
-__all__ = sorted(_ENTRIES)
+__all__ = [
+    "RunControl",
+    "RunSummary",
+    "SimulationResult",
+    "compile_scenario",
+    "metrics_frame",
+    "simulate",
+    "simulate_batch",
+]
+assert sorted(__all__) == sorted(_ENTRIES)
 
 
 def __getattr__(name):

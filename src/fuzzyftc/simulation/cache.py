@@ -17,16 +17,27 @@ from .numba_internals import cache_files, cache_folder
 
 PACKAGE = Path(__file__).resolve().parents[1]
 #: what the loop compiles in: every module the kernel, a controller's law or a plant reaches
-INLINED = ("simulation", "controllers", "fuzzy", "faults", "filters", "plants", "metrics.py", "references.py",
-           "config_types.py",
-           "limits.py")
+INLINED = (
+    "simulation",
+    "controllers",
+    "fuzzy",
+    "faults",
+    "filters",
+    "plants",
+    "metrics.py",
+    "references.py",
+    "config_types.py",
+    "limits.py",
+)
 _checked: set = set()
 
 
 def sources_digest() -> str:
     """SHA-256 over the Python sources of the modules the loop inlines (names and contents)."""
     digest = hashlib.sha256()
-    paths = [p for name in INLINED for p in ([PACKAGE / name] if name.endswith(".py") else (PACKAGE / name).rglob("*.py"))]
+    paths = [
+        p for name in INLINED for p in ([PACKAGE / name] if name.endswith(".py") else (PACKAGE / name).rglob("*.py"))
+    ]
     for path in sorted(paths):
         digest.update(str(path.relative_to(PACKAGE)).encode())
         digest.update(path.read_bytes())

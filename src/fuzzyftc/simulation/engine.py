@@ -14,10 +14,11 @@ import functools
 import os
 import signal
 import threading
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Literal, Sequence
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -34,8 +35,23 @@ from ..references import pack_references
 from .kernel import kernel_for
 from .lanes import LANES, LanesControl, lanes_key, run_lanes
 from .result import RunSummary, SimulationResult
-from .structures import (CANCEL, CANCELLED, COMPLETED, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME, MODES,
-                         OUTCOME, PLANT_ERROR, PROGRESS, STATUS_SIZE, Logs, LoopInputs, SimSettings)
+from .structures import (
+    CANCEL,
+    CANCELLED,
+    COMPLETED,
+    DIVERGED,
+    ERROR_OUTPUT,
+    ERROR_STAGE,
+    ERROR_TIME,
+    MODES,
+    OUTCOME,
+    PLANT_ERROR,
+    PROGRESS,
+    STATUS_SIZE,
+    Logs,
+    LoopInputs,
+    SimSettings,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenarios.model import Scenario
@@ -49,7 +65,7 @@ class CompiledScenario:
     run after the first, so a compiled scenario can be run any number of times.
     """
 
-    scenario: "Scenario"
+    scenario: Scenario
     plant: Plant
     controller: Controller
     plant_arrays: PlantArrays
@@ -79,8 +95,11 @@ class CompiledScenario:
 @functools.lru_cache(maxsize=4096)
 def _cached_program(source, state_names: tuple, input_names: tuple):
     # pure in its arguments; batches compile the same few expressions thousands of times
-    names = {"t": 0, **{s: 1 + j for j, s in enumerate(state_names)},
-             **{u: 1 + len(state_names) + i for i, u in enumerate(input_names)}}
+    names = {
+        "t": 0,
+        **{s: 1 + j for j, s in enumerate(state_names)},
+        **{u: 1 + len(state_names) + i for i, u in enumerate(input_names)},
+    }
     indexed = {"x": (1, len(state_names)), "u": (1 + len(state_names), len(input_names))}
     return compile_expression(source, names, indexed)
 
@@ -90,7 +109,7 @@ def _cached_filter_denominator(order: int, cutoff: float) -> np.ndarray:
     return ButterworthFilter(order, cutoff).denominator()
 
 
-def _actuator_faults(scenario: "Scenario", plant: Plant) -> list[ActuatorFault]:
+def _actuator_faults(scenario: Scenario, plant: Plant) -> list[ActuatorFault]:
     def program(value):
         return _cached_program(value, plant.state_names, plant.input_names)
 
@@ -119,7 +138,7 @@ def _actuator_faults(scenario: "Scenario", plant: Plant) -> list[ActuatorFault]:
     return faults
 
 
-def _sensor_faults(scenario: "Scenario", plant: Plant) -> list[SensorFault]:
+def _sensor_faults(scenario: Scenario, plant: Plant) -> list[SensorFault]:
     faults: list[SensorFault] = []
     for cfg in scenario.sensor_faults:
         targets = range(plant.n_states) if cfg.target == "all" else [plant.state_names.index(cfg.target)]
@@ -132,7 +151,7 @@ def _per_item(value, count) -> list:
     return list(value) if isinstance(value, list) else [value] * count
 
 
-def compile_scenario(scenario: "Scenario") -> CompiledScenario:
+def compile_scenario(scenario: Scenario) -> CompiledScenario:
     """Build the kernel's arguments for ``scenario`` (deterministic given its seed)."""
     plant = get_plant(scenario.plant.name)
     q, n = plant.q, plant.n_states
@@ -150,31 +169,53 @@ def compile_scenario(scenario: "Scenario") -> CompiledScenario:
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(scenario.seed).spawn(3)]
     dist_cfg = scenario.disturbance
     if dist_cfg.kind == "gaussian":
-        disturbance = gaussian_samples(streams[0], steps + 1, _per_item(dist_cfg.mean, q),
-                                       _per_item(dist_cfg.variance, q), dist_cfg.clip or np.inf)
+        disturbance = gaussian_samples(
+            streams[0], steps + 1, _per_item(dist_cfg.mean, q), _per_item(dist_cfg.variance, q), dist_cfg.clip or np.inf
+        )
     else:
         disturbance = np.zeros((1, q))
     noise_cfg = scenario.measurement_noise
-    measurement_noise = gaussian_samples(streams[1], steps + 1, _per_item(noise_cfg.mean, n),
-                                         _per_item(noise_cfg.variance, n), noise_cfg.clip or np.inf)
-    unit_noise = (streams[2].standard_normal((steps + 1, len(sensor_list)))
-                  if any(f.kind == "noise" for f in sensor_list) else np.zeros((1, len(sensor_list))))
+    measurement_noise = gaussian_samples(
+        streams[1], steps + 1, _per_item(noise_cfg.mean, n), _per_item(noise_cfg.variance, n), noise_cfg.clip or np.inf
+    )
+    unit_noise = (
+        streams[2].standard_normal((steps + 1, len(sensor_list)))
+        if any(f.kind == "noise" for f in sensor_list)
+        else np.zeros((1, len(sensor_list)))
+    )
 
-    sim = SimSettings(dt=float(scenario.sim.dt), steps=int(steps), mode=MODES.index(scenario.sim.mode),
-                      substeps=int(scenario.sim.substeps), bound=float(scenario.sim.divergence_bound), log_every=0)
+    sim = SimSettings(
+        dt=float(scenario.sim.dt),
+        steps=int(steps),
+        mode=MODES.index(scenario.sim.mode),
+        substeps=int(scenario.sim.substeps),
+        bound=float(scenario.sim.divergence_bound),
+        log_every=0,
+    )
     loop = LoopInputs(
         reference=pack_references(scenario.reference, q),
         filter_den=_cached_filter_denominator(nf, scenario.filter.cutoff),
-        limit=scenario.actuator_limits(q), actuator=actuator, programs=table.arrays(),
-        sensor=pack_sensor_faults(sensor_list, unit_noise), disturbance=disturbance,
-        measurement_noise=measurement_noise, sim=sim,
+        limit=scenario.actuator_limits(q),
+        actuator=actuator,
+        programs=table.arrays(),
+        sensor=pack_sensor_faults(sensor_list, unit_noise),
+        disturbance=disturbance,
+        measurement_noise=measurement_noise,
+        sim=sim,
     )
-    Z0 = np.concatenate([scenario.initial_state(), np.zeros(q * nf),
-                         controller.initial_states(config, scenario, plant)])
+    Z0 = np.concatenate(
+        [scenario.initial_state(), np.zeros(q * nf), controller.initial_states(config, scenario, plant)]
+    )
     return CompiledScenario(
-        scenario=scenario, plant=plant, controller=controller, plant_arrays=plant.pack(scenario.plant.params),
-        controller_data=controller.pack(config, scenario, plant), loop=loop, Z0=Z0,
-        state_blocks=tuple(controller.states(config, plant)), steps=steps,
+        scenario=scenario,
+        plant=plant,
+        controller=controller,
+        plant_arrays=plant.pack(scenario.plant.params),
+        controller_data=controller.pack(config, scenario, plant),
+        loop=loop,
+        Z0=Z0,
+        state_blocks=tuple(controller.states(config, plant)),
+        steps=steps,
     )
 
 
@@ -217,17 +258,28 @@ class RunControl:
 @functools.lru_cache(maxsize=64)
 def _no_logs(n: int, q: int, n_signals: int) -> Logs:
     # metrics-only runs log nothing: the same empty arrays serve every run (never written)
-    return Logs(x=np.empty((0, n)), z=np.empty((0, n)), u=np.empty((0, q)), ua=np.empty((0, q)),
-                uf=np.empty((0, q)), controller=np.empty((0, n_signals, q)))
+    return Logs(
+        x=np.empty((0, n)),
+        z=np.empty((0, n)),
+        u=np.empty((0, q)),
+        ua=np.empty((0, q)),
+        uf=np.empty((0, q)),
+        controller=np.empty((0, n_signals, q)),
+    )
 
 
 def allocate_logs(rows: int, n: int, q: int, n_signals: int) -> Logs:
     """Preallocated log arrays (NaN until written)."""
     if rows == 0:
         return _no_logs(n, q, n_signals)
-    return Logs(x=np.full((rows, n), np.nan), z=np.full((rows, n), np.nan), u=np.full((rows, q), np.nan),
-                ua=np.full((rows, q), np.nan), uf=np.full((rows, q), np.nan),
-                controller=np.full((rows, n_signals, q), np.nan))
+    return Logs(
+        x=np.full((rows, n), np.nan),
+        z=np.full((rows, n), np.nan),
+        u=np.full((rows, q), np.nan),
+        ua=np.full((rows, q), np.nan),
+        uf=np.full((rows, q), np.nan),
+        controller=np.full((rows, n_signals, q), np.nan),
+    )
 
 
 Keep = Literal["full", "decimated", "metrics"]
@@ -241,8 +293,12 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
     outputs, inputs = new_accumulators(plant.q)
     scenario = compiled.scenario
     final_states = np.zeros(sum(b.size for b in compiled.state_blocks))
-    metrics = MetricState(metric_settings(scenario.metrics.fault_time, scenario.metrics.band, scenario.sim.T),
-                          outputs, inputs, final_states)
+    metrics = MetricState(
+        metric_settings(scenario.metrics.fault_time, scenario.metrics.band, scenario.sim.T),
+        outputs,
+        inputs,
+        final_states,
+    )
     loop = compiled.loop._replace(sim=compiled.loop.sim._replace(log_every=int(log_every)))
     control = control or RunControl()
     control.steps = compiled.steps
@@ -253,13 +309,14 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
         compiled.controller_data = controller.pack(scenario.controller, scenario, plant)
     compiled.runs += 1
     data = compiled.controller_data
-    n_valid = int(kernel(plant.compiled_dynamics, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status))
+    n_valid = int(
+        kernel(plant.compiled_dynamics, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status)
+    )
     if log_every:
         finals = _final_states(compiled, final_states)
         outcome = OUTCOMES[int(status[OUTCOME])]
         failure = _plant_error(compiled, status) if outcome == "plant_error" else None
-        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome,
-                                          failure)
+        return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome, failure)
     return summarise(compiled, n_valid, outputs, inputs, final_states, status)
 
 
@@ -268,17 +325,20 @@ def summarise(compiled: CompiledScenario, n_valid: int, outputs, inputs, final_s
     accumulators, the controller's states at the last good sample and the status array."""
     outcome = OUTCOMES[int(status[OUTCOME])]
     failure = _plant_error(compiled, status) if outcome == "plant_error" else None
-    return RunSummary.from_accumulators(compiled, n_valid, outputs, inputs, _final_states(compiled, final_states),
-                                        outcome, failure)
+    return RunSummary.from_accumulators(
+        compiled, n_valid, outputs, inputs, _final_states(compiled, final_states), outcome, failure
+    )
 
 
 def _plant_error(compiled: CompiledScenario, status: np.ndarray) -> str:
     plant = compiled.plant
     output = plant.state_names[plant.offsets[int(status[ERROR_OUTPUT])] + plant.orders[int(status[ERROR_OUTPUT])] - 1]
-    return (f"plant {plant.name!r}: its dynamics function failed at t = {status[ERROR_TIME]:.10g} s "
-            f"(RK4 stage {int(status[ERROR_STAGE])}): it left out[{int(status[ERROR_OUTPUT])}] (the rate of "
-            f"{output}) unwritten, because it raised an exception (a compiled callback can only print it, "
-            "as 'Exception ignored' above) or does not write every output")
+    return (
+        f"plant {plant.name!r}: its dynamics function failed at t = {status[ERROR_TIME]:.10g} s "
+        f"(RK4 stage {int(status[ERROR_STAGE])}): it left out[{int(status[ERROR_OUTPUT])}] (the rate of "
+        f"{output}) unwritten, because it raised an exception (a compiled callback can only print it, "
+        "as 'Exception ignored' above) or does not write every output"
+    )
 
 
 def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, np.ndarray]:
@@ -286,7 +346,7 @@ def _final_states(compiled: CompiledScenario, values: np.ndarray) -> dict[str, n
     out, offset = {}, 0
     for block in compiled.state_blocks:
         if block.name in compiled.controller.final_metrics:
-            out[block.name] = values[offset: offset + block.size].copy()
+            out[block.name] = values[offset : offset + block.size].copy()
         offset += block.size
     return out
 
@@ -295,11 +355,12 @@ def _check_scenario(scenario, where: str) -> None:
     from ..scenarios import Scenario, ScenarioError
 
     if not isinstance(scenario, Scenario):
-        raise ScenarioError(f"{where}: expected a Scenario from fuzzyftc.load_scenario, got "
-                            f"{type(scenario).__name__} {scenario!r:.60}")
+        raise ScenarioError(
+            f"{where}: expected a Scenario from fuzzyftc.load_scenario, got {type(scenario).__name__} {scenario!r:.60}"
+        )
 
 
-def estimated_bytes(scenario: "Scenario", log_every: int) -> dict[str, int]:
+def estimated_bytes(scenario: Scenario, log_every: int) -> dict[str, int]:
     """What one run of ``scenario`` will allocate, by part, before anything is allocated.
 
     ``log_every`` as in :func:`run_compiled` (0: metrics only). The noise arrays are drawn up front
@@ -331,7 +392,7 @@ def _sensor_faults_of(cfg, plant) -> range | list:
     return range(plant.n_states) if cfg.target == "all" else [cfg.target]
 
 
-def check_memory(scenario: "Scenario", log_every: int, runs: int = 1) -> int:
+def check_memory(scenario: Scenario, log_every: int, runs: int = 1) -> int:
     """Refuse (:class:`~fuzzyftc.ScenarioError`) a run, or ``runs`` runs kept together, that would
     allocate more than :func:`fuzzyftc.limits.memory_limit`; returns the estimate in bytes."""
     from ..limits import memory_limit
@@ -347,13 +408,17 @@ def check_memory(scenario: "Scenario", log_every: int, runs: int = 1) -> int:
     if total > limit:
         gib = 1024**3
         detail = ", ".join(f"{name} {size / gib:.3g} GiB" for name, size in parts.items() if size)
-        way_out = ("keep metrics only (simulate_batch(..., keep=\"metrics\"), or `fuzzyftc run --no-trajectory`), "
-                   if kept else "")
+        way_out = (
+            'keep metrics only (simulate_batch(..., keep="metrics"), or `fuzzyftc run --no-trajectory`), '
+            if kept
+            else ""
+        )
         raise ScenarioError(
             f"{scenario.name}: sim.T / sim.dt = {scenario.sim.steps + 1:,} samples"
             + (f" x {runs:,} runs" if runs > 1 else "")
             + f" would allocate about {total / gib:.3g} GiB ({detail}), above the limit of {limit / gib:.3g} GiB "
-            f"(FUZZYFTC_MEMORY_LIMIT); {way_out}shorten sim.T or lengthen sim.dt")
+            f"(FUZZYFTC_MEMORY_LIMIT); {way_out}shorten sim.T or lengthen sim.dt"
+        )
     return total
 
 
@@ -386,7 +451,7 @@ def _wait_interruptibly(thread: threading.Thread, controls) -> None:
         raise
 
 
-def simulate(scenario: "Scenario", control: RunControl | None = None) -> SimulationResult:
+def simulate(scenario: Scenario, control: RunControl | None = None) -> SimulationResult:
     """Run one closed-loop simulation of ``scenario``.
 
     Parameters
@@ -430,9 +495,14 @@ def simulate(scenario: "Scenario", control: RunControl | None = None) -> Simulat
     return results[0]
 
 
-def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimate: int = 10,
-                   workers: int | None = None, progress: bool | Callable[[int], None] = False,
-                   lanes: bool = False) -> list:
+def simulate_batch(
+    scenarios: Sequence[Scenario],
+    keep: Keep = "full",
+    decimate: int = 10,
+    workers: int | None = None,
+    progress: bool | Callable[[int], None] = False,
+    lanes: bool = False,
+) -> list:
     """Run many scenarios in parallel on a pool of threads.
 
     Parameters
@@ -536,7 +606,7 @@ def simulate_batch(scenarios: Sequence["Scenario"], keep: Keep = "full", decimat
         bar = Progress(transient=True)
         task = bar.add_task(f"{len(scenarios)} runs on {workers} threads", total=len(scenarios))
         bar.start()
-        advance = lambda n: bar.advance(task, n)  # noqa: E731
+        advance = lambda n: bar.advance(task, n)
     pool = ThreadPoolExecutor(max_workers=workers)
     try:
         size = LANES if lanes and log_every == 0 else 1

@@ -68,8 +68,22 @@ from ..plants.base import PlantData
 from ..references import reference_derivatives
 from .cache import refresh
 from .numba_internals import unmanaged
-from .structures import (CANCEL, CANCELLED, COMPLETED, CONTINUOUS, DIVERGED, ERROR_OUTPUT, ERROR_STAGE, ERROR_TIME,
-                         OUTCOME, PLANT_ERROR, PROGRESS, STATUS_EVERY, UNWRITTEN_BITS, Work)
+from .structures import (
+    CANCEL,
+    CANCELLED,
+    COMPLETED,
+    CONTINUOUS,
+    DIVERGED,
+    ERROR_OUTPUT,
+    ERROR_STAGE,
+    ERROR_TIME,
+    OUTCOME,
+    PLANT_ERROR,
+    PROGRESS,
+    STATUS_EVERY,
+    UNWRITTEN_BITS,
+    Work,
+)
 
 # No fast-math flags at all. Reassociation is out because with it LLVM's choice of vector width
 # for a reduction differed between the loop compiled in memory and the same loop loaded from
@@ -135,8 +149,9 @@ def _limit(u, limit, us):
 
 
 @numba.njit(cache=True, inline="always")
-def _apply_actuator_faults(t, t_step, Zs, n, u, faults, programs, actuator_latch, latch_now, variables, stack,
-                           rho, ubar, ua):
+def _apply_actuator_faults(
+    t, t_step, Zs, n, u, faults, programs, actuator_latch, latch_now, variables, stack, rho, ubar, ua
+):
     """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition).
 
     Windows are tested at the step's start ``t_step`` (see :func:`_measure`); the expressions are
@@ -157,8 +172,9 @@ def _apply_actuator_faults(t, t_step, Zs, n, u, faults, programs, actuator_latch
         for which in range(2):  # one call site of the evaluator for both programs
             p = faults.rho[f] if which == 0 else faults.ubar[f]
             if p >= 0:
-                value = evaluate_program(programs.ops, programs.args, programs.bounds[p], programs.bounds[p + 1],
-                                         variables, stack)
+                value = evaluate_program(
+                    programs.ops, programs.args, programs.bounds[p], programs.bounds[p + 1], variables, stack
+                )
                 values = (value, values[1]) if which == 0 else (values[0], value)
         for i in range(q):
             if faults.target[f] >= 0 and faults.target[f] != i:
@@ -177,8 +193,9 @@ def _apply_actuator_faults(t, t_step, Zs, n, u, faults, programs, actuator_latch
 
 
 @numba.njit(cache=True, inline="always")
-def _plant_and_filter(t, k, stage, Zs, n, plant, ua, us, disturbance, filter_offset, filter_den, x_buffer,
-                      f_buffer, f_bits, dZ, status):
+def _plant_and_filter(
+    t, k, stage, Zs, n, plant, ua, us, disturbance, filter_offset, filter_den, x_buffer, f_buffer, f_bits, dZ, status
+):
     """Rates of the plant (1) with input ``ua`` and of the Butterworth filter (Fig. 1) fed ``us``.
 
     Returns False, with the place written into ``status``, if the plant's function left an output
@@ -261,12 +278,25 @@ def closed_loop(dynamics, plant_arrays, controller, loop, Z0, logs, metrics, sta
     size = Z0.shape[0]
     # state, stage buffers and work arrays, allocated once per run
     work = Work(
-        Z=Z0.copy(), Zs=Z0.copy(), dZ=np.zeros((4, size)), z=np.zeros(n), u=np.zeros(q), us=np.zeros(q),
-        ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q),
-        yd=np.zeros((q, plant.orders.max() + 1)), e_true=np.zeros(q), x_buffer=np.zeros(n), f_buffer=np.zeros(q),
-        variables=np.zeros(1 + n + q), stack=np.zeros(MAX_STACK),
+        Z=Z0.copy(),
+        Zs=Z0.copy(),
+        dZ=np.zeros((4, size)),
+        z=np.zeros(n),
+        u=np.zeros(q),
+        us=np.zeros(q),
+        ua=np.zeros(q),
+        rho=np.zeros(q),
+        ubar=np.zeros(q),
+        uf=np.zeros(q),
+        yd=np.zeros((q, plant.orders.max() + 1)),
+        e_true=np.zeros(q),
+        x_buffer=np.zeros(n),
+        f_buffer=np.zeros(q),
+        variables=np.zeros(1 + n + q),
+        stack=np.zeros(MAX_STACK),
         actuator_latch=np.full((loop.actuator.target.shape[0], q), np.nan),
-        sensor_latch=np.full(loop.sensor.target.shape[0], np.nan), same_reference=np.zeros(q, dtype=np.bool_),
+        sensor_latch=np.full(loop.sensor.target.shape[0], np.nan),
+        same_reference=np.zeros(q, dtype=np.bool_),
     )
     # the work arrays stay alive until the time loop returns: its unmanaged views are safe
     return time_loop(plant, controller, loop, work, logs, metrics, status)
@@ -299,8 +329,12 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
     f_bits = work.f_buffer.view(np.int64)
     # the controller's rates at each stage, as views made once: a slice made in the loop costs
     # reference-count calls even on unmanaged arrays (2 % of a paper-case3 run, measured)
-    stage_rates = (dZ[0, controller_offset:], dZ[1, controller_offset:], dZ[2, controller_offset:],
-                   dZ[3, controller_offset:])
+    stage_rates = (
+        dZ[0, controller_offset:],
+        dZ[1, controller_offset:],
+        dZ[2, controller_offset:],
+        dZ[3, controller_offset:],
+    )
     rk4_weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
     euler_weights = (dt, 0.0, 0.0, 0.0)
 
@@ -329,10 +363,40 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
                 uf[i] = Zc[filter_offset + i * nf]
             controller_output(controller, stage, h, ts, z, uf, yd, states, stage_rates[stage], u, plant)
             _limit(u, loop.limit, us)
-            _apply_actuator_faults(ts, t, Zc, n, us, loop.actuator, loop.programs, work.actuator_latch, latch,
-                                   work.variables, work.stack, work.rho, work.ubar, ua)
-            if not _plant_and_filter(ts, k, stage, Zc, n, plant, ua, us, loop.disturbance, filter_offset,
-                                     loop.filter_den, work.x_buffer, work.f_buffer, f_bits, dZ, status):
+            _apply_actuator_faults(
+                ts,
+                t,
+                Zc,
+                n,
+                us,
+                loop.actuator,
+                loop.programs,
+                work.actuator_latch,
+                latch,
+                work.variables,
+                work.stack,
+                work.rho,
+                work.ubar,
+                ua,
+            )
+            if not _plant_and_filter(
+                ts,
+                k,
+                stage,
+                Zc,
+                n,
+                plant,
+                ua,
+                us,
+                loop.disturbance,
+                filter_offset,
+                loop.filter_den,
+                work.x_buffer,
+                work.f_buffer,
+                f_bits,
+                dZ,
+                status,
+            ):
                 return k
             if stage == 0:  # the sample: check, measure, log
                 for i in range(q):
@@ -372,10 +436,40 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
                     h = RK4_NODES[stage] * h_sub
                     ts = t + sub * h_sub + h
                     _rk4_stage_state(Z, dZ, stage, h, n_rk, Zs)
-                    _apply_actuator_faults(ts, t, Zs, n, us, loop.actuator, loop.programs, work.actuator_latch,
-                                           False, work.variables, work.stack, work.rho, work.ubar, ua)
-                    if not _plant_and_filter(ts, k, stage, Zs, n, plant, ua, us, loop.disturbance, filter_offset,
-                                             loop.filter_den, work.x_buffer, work.f_buffer, f_bits, dZ, status):
+                    _apply_actuator_faults(
+                        ts,
+                        t,
+                        Zs,
+                        n,
+                        us,
+                        loop.actuator,
+                        loop.programs,
+                        work.actuator_latch,
+                        False,
+                        work.variables,
+                        work.stack,
+                        work.rho,
+                        work.ubar,
+                        ua,
+                    )
+                    if not _plant_and_filter(
+                        ts,
+                        k,
+                        stage,
+                        Zs,
+                        n,
+                        plant,
+                        ua,
+                        us,
+                        loop.disturbance,
+                        filter_offset,
+                        loop.filter_den,
+                        work.x_buffer,
+                        work.f_buffer,
+                        f_bits,
+                        dZ,
+                        status,
+                    ):
                         return k
                 _rk4_update(Z, dZ, h_sub, n_rk)
 

@@ -31,7 +31,7 @@ import types
 import numba
 import numpy as np
 
-from ..controllers.base import controller_advance, controller_output  # replaced per kind (lanes_kernel_for)
+from ..controllers.base import Controller, controller_advance, controller_output  # replaced per kind (lanes_kernel_for)
 from ..controllers.daffttc import Daffttc
 from ..fuzzy.lanes import LANES, lanes_advance, lanes_approximator_output, lanes_stage, pack_lanes
 from ..metrics import accumulate
@@ -75,8 +75,15 @@ def lanes_key(compiled, log_every: int):
             shapes.append(type(value).__name__)
 
     walk((compiled.plant_arrays, compiled.controller_data, compiled.loop, compiled.Z0))
-    return (compiled.plant.name, compiled.steps, compiled.loop.sim.dt, tuple(shapes),
-            ap.sources.tobytes(), ap.n_sets.tobytes(), int(ap.leakage))
+    return (
+        compiled.plant.name,
+        compiled.steps,
+        compiled.loop.sim.dt,
+        tuple(shapes),
+        ap.sources.tobytes(),
+        ap.n_sets.tobytes(),
+        int(ap.leakage),
+    )
 
 
 def stack(items):
@@ -94,11 +101,24 @@ def lane_work(Z0, n, q, max_order, actuator_faults, sensor_faults):
     """One run's :class:`~fuzzyftc.simulation.structures.Work`, as :func:`closed_loop` allocates it."""
     size = Z0.shape[0]
     return Work(
-        Z=Z0.copy(), Zs=Z0.copy(), dZ=np.zeros((4, size)), z=np.zeros(n), u=np.zeros(q), us=np.zeros(q),
-        ua=np.zeros(q), rho=np.zeros(q), ubar=np.zeros(q), uf=np.zeros(q), yd=np.zeros((q, max_order + 1)),
+        Z=Z0.copy(),
+        Zs=Z0.copy(),
+        dZ=np.zeros((4, size)),
+        z=np.zeros(n),
+        u=np.zeros(q),
+        us=np.zeros(q),
+        ua=np.zeros(q),
+        rho=np.zeros(q),
+        ubar=np.zeros(q),
+        uf=np.zeros(q),
+        yd=np.zeros((q, max_order + 1)),
         e_true=np.zeros(q),
-        x_buffer=np.zeros(n), f_buffer=np.zeros(q), variables=np.zeros(1 + n + q), stack=np.zeros(one_run.MAX_STACK),
-        actuator_latch=np.full((actuator_faults, q), np.nan), sensor_latch=np.full(sensor_faults, np.nan),
+        x_buffer=np.zeros(n),
+        f_buffer=np.zeros(q),
+        variables=np.zeros(1 + n + q),
+        stack=np.zeros(one_run.MAX_STACK),
+        actuator_latch=np.full((actuator_faults, q), np.nan),
+        sensor_latch=np.full(sensor_faults, np.nan),
         same_reference=np.zeros(q, dtype=np.bool_),
     )
 
@@ -116,8 +136,12 @@ class LanesControl:
 def lanes_loop(dynamics, plant_arrays, controller, fuzzy, loop, work, metrics, status, samples):
     """Run the ``L`` runs of the stacked structures to their ends (see the module docstring);
     ``samples[v]`` receives what :func:`~fuzzyftc.simulation.kernel.closed_loop` returns for run ``v``."""
-    plant_arrays, controller, fuzzy, loop = unmanaged(plant_arrays), unmanaged(controller), unmanaged(fuzzy), \
-        unmanaged(loop)
+    plant_arrays, controller, fuzzy, loop = (
+        unmanaged(plant_arrays),
+        unmanaged(controller),
+        unmanaged(fuzzy),
+        unmanaged(loop),
+    )
     work, metrics, status, samples = unmanaged(work), unmanaged(metrics), unmanaged(status), unmanaged(samples)
     lanes = LANES
     approximators = controller.approximator
@@ -178,14 +202,54 @@ def lanes_loop(dynamics, plant_arrays, controller, fuzzy, loop, work, metrics, s
                 pa = lane_view(plant_arrays, v)
                 plant = PlantData(dynamics, pa.params, pa.orders, pa.offsets)
                 Zc = wk.Z if stage == 0 else wk.Zs
-                controller_output(lane_view(controller, v), stage, h, ts, wk.z, wk.uf, wk.yd, Zc[controller_offset:],
-                                  wk.dZ[stage, controller_offset:], wk.u, plant)
+                controller_output(
+                    lane_view(controller, v),
+                    stage,
+                    h,
+                    ts,
+                    wk.z,
+                    wk.uf,
+                    wk.yd,
+                    Zc[controller_offset:],
+                    wk.dZ[stage, controller_offset:],
+                    wk.u,
+                    plant,
+                )
                 one_run._limit(wk.u, lp.limit, wk.us)
-                one_run._apply_actuator_faults(ts, t, Zc, n, wk.us, lp.actuator, lp.programs, wk.actuator_latch, latch,
-                                               wk.variables, wk.stack, wk.rho, wk.ubar, wk.ua)
-                if not one_run._plant_and_filter(ts, k, stage, Zc, n, plant, wk.ua, wk.us, lp.disturbance,
-                                                 filter_offset, lp.filter_den, wk.x_buffer, wk.f_buffer,
-                                                 wk.f_buffer.view(np.int64), wk.dZ, status[v]):
+                one_run._apply_actuator_faults(
+                    ts,
+                    t,
+                    Zc,
+                    n,
+                    wk.us,
+                    lp.actuator,
+                    lp.programs,
+                    wk.actuator_latch,
+                    latch,
+                    wk.variables,
+                    wk.stack,
+                    wk.rho,
+                    wk.ubar,
+                    wk.ua,
+                )
+                if not one_run._plant_and_filter(
+                    ts,
+                    k,
+                    stage,
+                    Zc,
+                    n,
+                    plant,
+                    wk.ua,
+                    wk.us,
+                    lp.disturbance,
+                    filter_offset,
+                    lp.filter_den,
+                    wk.x_buffer,
+                    wk.f_buffer,
+                    wk.f_buffer.view(np.int64),
+                    wk.dZ,
+                    status[v],
+                ):
                     samples[v] = k
                     running -= 1
                     continue
@@ -240,7 +304,7 @@ def _no_theta_step(ap, weights):
 
 
 @functools.cache
-def lanes_kernel_for(controller_type: type):
+def lanes_kernel_for(controller_type: type[Controller]):
     """:func:`lanes_loop` compiled for ``controller_type`` (daffttc), with its law compiled so that
     its fuzzy systems read what the lanes computed (:func:`~fuzzyftc.fuzzy.lanes.lanes_approximator_output`)."""
     law_globals = dict(controller_type.output.__globals__)
@@ -281,21 +345,50 @@ def run_lanes(compiled_runs, control: LanesControl):
         outputs, inputs = new_accumulators(plant.q)
         final_states = np.zeros(sum(b.size for b in compiled.state_blocks))
         sc = compiled.scenario
-        metrics.append(MetricState(metric_settings(sc.metrics.fault_time, sc.metrics.band, sc.sim.T), outputs, inputs,
-                                   final_states))
-        works.append(lane_work(compiled.Z0, plant.n_states, plant.q, int(max(plant.orders)),
-                               compiled.loop.actuator.target.shape[0], compiled.loop.sensor.target.shape[0]))
+        metrics.append(
+            MetricState(
+                metric_settings(sc.metrics.fault_time, sc.metrics.band, sc.sim.T), outputs, inputs, final_states
+            )
+        )
+        works.append(
+            lane_work(
+                compiled.Z0,
+                plant.n_states,
+                plant.q,
+                int(max(plant.orders)),
+                compiled.loop.actuator.target.shape[0],
+                compiled.loop.sensor.target.shape[0],
+            )
+        )
     loop = stack([c.loop._replace(sim=c.loop.sim._replace(log_every=0)) for c in compiled_runs])
     data = [c.controller_data for c in compiled_runs]
     fuzzy = pack_lanes([d.approximator for d in data])
     controller = stack(data)
     # theta lives in the lanes: the runs' own copies are never read, NaN says so if one were
-    controller = controller._replace(approximator=controller.approximator._replace(
-        theta=np.full_like(controller.approximator.theta, np.nan)))
+    controller = controller._replace(
+        approximator=controller.approximator._replace(theta=np.full_like(controller.approximator.theta, np.nan))
+    )
     stacked_metrics = stack(metrics)
     samples = np.zeros(LANES, dtype=np.int64)
-    kernel = lanes_kernel_for(type(first.controller))
-    kernel(plant.compiled_dynamics, stack([c.plant_arrays for c in compiled_runs]), controller, fuzzy, loop,
-           stack(works), stacked_metrics, control.status, samples)
-    return [(int(samples[v]), stacked_metrics.outputs[v].copy(), stacked_metrics.inputs[v].copy(),
-             stacked_metrics.final_states[v].copy(), control.status[v].copy()) for v in range(count)]
+    kernel = lanes_kernel_for(type(first.controller))  # type: ignore[arg-type]  # a class is hashable
+    kernel(
+        plant.compiled_dynamics,
+        stack([c.plant_arrays for c in compiled_runs]),
+        controller,
+        fuzzy,
+        loop,
+        stack(works),
+        stacked_metrics,
+        control.status,
+        samples,
+    )
+    return [
+        (
+            int(samples[v]),
+            stacked_metrics.outputs[v].copy(),
+            stacked_metrics.inputs[v].copy(),
+            stacked_metrics.final_states[v].copy(),
+            control.status[v].copy(),
+        )
+        for v in range(count)
+    ]

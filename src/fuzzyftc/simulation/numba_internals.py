@@ -168,8 +168,11 @@ def cache_files(dispatcher) -> list[Path]:
     cache_file = dispatcher._cache._cache_file
     folder = Path(cache_file._cache_path)
     stem = cache_file._index_name[: -len(".nbi")]
-    return sorted(p for p in folder.glob(f"{stem}*") if p.name == cache_file._index_name
-                  or (p.name.startswith(stem + ".") and p.suffix == ".nbc"))
+    return sorted(
+        p
+        for p in folder.glob(f"{stem}*")
+        if p.name == cache_file._index_name or (p.name.startswith(stem + ".") and p.suffix == ".nbc")
+    )
 
 
 def cache_folder(dispatcher) -> Path:

@@ -54,8 +54,8 @@ class SimulationResult:
         1 for every sample; ``d`` for a trajectory decimated by ``d`` (metrics use every sample).
     """
 
-    scenario: "Scenario"
-    plant: "Plant"
+    scenario: Scenario
+    plant: Plant
     t: np.ndarray
     x: np.ndarray
     z: np.ndarray
@@ -75,8 +75,18 @@ class SimulationResult:
     failure: str | None = None
 
     @classmethod
-    def from_logs(cls, compiled, logs, n_valid: int, log_every: int, outputs, inputs,
-                  final_states=None, outcome: str = "completed", failure: str | None = None) -> "SimulationResult":
+    def from_logs(
+        cls,
+        compiled,
+        logs,
+        n_valid: int,
+        log_every: int,
+        outputs,
+        inputs,
+        final_states=None,
+        outcome: str = "completed",
+        failure: str | None = None,
+    ) -> SimulationResult:
         """The result of a run from the kernel's logs and accumulators (used by the engine)."""
         dt = compiled.scenario.sim.dt
         rows = (n_valid - 1) // log_every + 1 if n_valid else 0
@@ -87,11 +97,21 @@ class SimulationResult:
         kept = np.arange(rows) * log_every
         disturbance = dist[kept] if dist.shape[0] > 1 else np.repeat(dist, rows, axis=0)
         return cls(
-            scenario=compiled.scenario, plant=compiled.plant, t=t, signals=signals,
-            yd=reference_values(compiled.reference, t), disturbance=disturbance,
-            reference_signals=compiled.reference, diverged_at=_diverged_at(compiled, n_valid, outcome),
-            log_every=log_every, samples=n_valid, accumulators=(outputs, inputs),
-            final_states=final_states or {}, outcome=outcome, failure=failure, **data,
+            scenario=compiled.scenario,
+            plant=compiled.plant,
+            t=t,
+            signals=signals,
+            yd=reference_values(compiled.reference, t),
+            disturbance=disturbance,
+            reference_signals=compiled.reference,
+            diverged_at=_diverged_at(compiled, n_valid, outcome),
+            log_every=log_every,
+            samples=n_valid,
+            accumulators=(outputs, inputs),
+            final_states=final_states or {},
+            outcome=outcome,
+            failure=failure,
+            **data,
         )
 
     def __getattr__(self, name: str):
@@ -100,8 +120,10 @@ class SimulationResult:
         signals = self.__dict__.get("signals")
         if signals is not None and name in signals:
             return signals[name]
-        raise AttributeError(f"{type(self).__name__!r} has no attribute {name!r}"
-                             + (f"; this controller's signals: {', '.join(signals)}" if signals else ""))
+        raise AttributeError(
+            f"{type(self).__name__!r} has no attribute {name!r}"
+            + (f"; this controller's signals: {', '.join(signals)}" if signals else "")
+        )
 
     @property
     def diverged(self) -> bool:
@@ -122,7 +144,7 @@ class SimulationResult:
         """``order``-th derivative of the references at the samples."""
         return reference_values(self.reference_signals, self.t, order)
 
-    def to_pandas(self) -> "pd.DataFrame":
+    def to_pandas(self) -> pd.DataFrame:
         """One row per sample: ``t``, states, ``yd``, ``u``, ``ua``, ``uf``, ``e``, the controller's
         signals (``s1``, ``eps_hat1``, ... for DAFFTTC), ``d``; measured states if they differ."""
         import pandas as pd
@@ -131,8 +153,15 @@ class SimulationResult:
         for j, name in enumerate(self.plant.state_names):
             columns[name] = self.x[:, j]
         q = self.plant.q
-        blocks = [("yd", self.yd), ("u", self.u), ("ua", self.ua), ("uf", self.uf), ("e", self.error),
-                  *self.signals.items(), ("d", self.disturbance)]
+        blocks = [
+            ("yd", self.yd),
+            ("u", self.u),
+            ("ua", self.ua),
+            ("uf", self.uf),
+            ("e", self.error),
+            *self.signals.items(),
+            ("d", self.disturbance),
+        ]
         for prefix, arr in blocks:
             for i in range(q):
                 columns[f"{prefix}{i + 1}"] = arr[:, i]
@@ -143,8 +172,16 @@ class SimulationResult:
 
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""
-        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at,
-                            self.final_states, self.outcome, self.failure)
+        return metrics_dict(
+            self.scenario,
+            self.plant,
+            *self.accumulators,
+            self.samples,
+            self.diverged_at,
+            self.final_states,
+            self.outcome,
+            self.failure,
+        )
 
     def plot(self, path=None, **kwargs):
         """The eight panels of the paper's Figs. 3-5 (see :func:`fuzzyftc.plotting.plot_result`)."""
@@ -161,8 +198,8 @@ def _diverged_at(compiled, n_valid: int, outcome: str) -> float | None:
 class RunSummary:
     """What a metrics-only run keeps: the scenario, its metrics and whether it diverged."""
 
-    scenario: "Scenario"
-    plant: "Plant"
+    scenario: Scenario
+    plant: Plant
     diverged_at: float | None
     samples: int
     accumulators: tuple[np.ndarray, np.ndarray] = field(repr=False, default=(np.empty(0), np.empty(0)))
@@ -171,11 +208,27 @@ class RunSummary:
     failure: str | None = None
 
     @classmethod
-    def from_accumulators(cls, compiled, n_valid: int, outputs, inputs, final_states=None,
-                          outcome: str = "completed", failure: str | None = None) -> "RunSummary":
+    def from_accumulators(
+        cls,
+        compiled,
+        n_valid: int,
+        outputs,
+        inputs,
+        final_states=None,
+        outcome: str = "completed",
+        failure: str | None = None,
+    ) -> RunSummary:
         """The summary of a metrics-only run from the kernel's accumulators (used by the engine)."""
-        return cls(compiled.scenario, compiled.plant, _diverged_at(compiled, n_valid, outcome), n_valid,
-                   (outputs, inputs), final_states or {}, outcome, failure)
+        return cls(
+            compiled.scenario,
+            compiled.plant,
+            _diverged_at(compiled, n_valid, outcome),
+            n_valid,
+            (outputs, inputs),
+            final_states or {},
+            outcome,
+            failure,
+        )
 
     @property
     def diverged(self) -> bool:
@@ -184,11 +237,19 @@ class RunSummary:
 
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
-        return metrics_dict(self.scenario, self.plant, *self.accumulators, self.samples, self.diverged_at,
-                            self.final_states, self.outcome, self.failure)
+        return metrics_dict(
+            self.scenario,
+            self.plant,
+            *self.accumulators,
+            self.samples,
+            self.diverged_at,
+            self.final_states,
+            self.outcome,
+            self.failure,
+        )
 
 
-def metrics_frame(results) -> "pd.DataFrame":
+def metrics_frame(results) -> pd.DataFrame:
     """One row per run: the scenario name, ``outcome``, ``bounded``, ``diverged_at``, ``failure`` and
     every metric as ``<output or input>.<metric>`` (e.g. ``y1.rmse``, ``u2.chattering``)."""
     import pandas as pd
@@ -196,8 +257,13 @@ def metrics_frame(results) -> "pd.DataFrame":
     rows = []
     for result in results:
         m = result.metrics()
-        row = {"scenario": m["scenario"], "outcome": m["outcome"], "bounded": m["bounded"],
-               "diverged_at": m["diverged_at"], "failure": m["failure"]}
+        row = {
+            "scenario": m["scenario"],
+            "outcome": m["outcome"],
+            "bounded": m["bounded"],
+            "diverged_at": m["diverged_at"],
+            "failure": m["failure"],
+        }
         for group in ("outputs", "inputs"):
             for name, values in m[group].items():
                 row.update({f"{name}.{key}": value for key, value in values.items()})

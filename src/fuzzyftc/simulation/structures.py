@@ -34,6 +34,7 @@ UNWRITTEN_BITS = 0x7FF4DEADBEEF0000
 #: samples between two looks at the status array
 STATUS_EVERY = 64
 
+
 class SimSettings(NamedTuple):
     dt: float
     steps: int
@@ -41,6 +42,7 @@ class SimSettings(NamedTuple):
     substeps: int  # RK4 substeps of the plant per dt in sampled mode
     bound: float  # divergence bound on |x_j|
     log_every: int  # log samples 0, log_every, ...; 0 logs nothing
+
 
 class LoopInputs(NamedTuple):
     """Everything of a scenario the loop needs besides the plant and the controller."""
@@ -54,6 +56,7 @@ class LoopInputs(NamedTuple):
     disturbance: np.ndarray  # (steps + 1, q) or (1, q): d_i per sample period
     measurement_noise: np.ndarray  # (steps + 1, n) or (1, n)
     sim: SimSettings
+
 
 class Logs(NamedTuple):
     """One row per logged sample."""
