@@ -35,6 +35,7 @@ CYCLE_MODELS = {
         "clock_hz": 216e6,
         "add": 2,
         "mul": 2,
+        "fma": 4,  # one vfma.f64 (GCC emits it inline for the FPv5-D16)
         "div": 30,
         "compare": 2,
         "exp": 120,
@@ -48,6 +49,7 @@ CYCLE_MODELS = {
         "clock_hz": 168e6,
         "add": 60,
         "mul": 55,
+        "fma": 115,  # no double FPU: a software multiply, then an add (newlib's fma)
         "div": 180,
         "compare": 30,
         "exp": 2500,
