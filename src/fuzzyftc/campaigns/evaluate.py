@@ -29,11 +29,13 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
+    from ..simulation.engine import Keep
+
 #: runs per Dask task unless told otherwise: about a tenth of a second of the paper's loop
 DEFAULT_CHUNK = 16
 
 
-def simulate_each(scenarios: dict, errors: dict, keep: str = "metrics") -> dict:
+def simulate_each(scenarios: dict, errors: dict, keep: Keep = "metrics") -> dict:
     """Run ``scenarios`` (index -> validated scenario) as one batch on one thread; a run that
     raises (a user's plant, say) is found by running them one by one and lands in ``errors``
     (index -> text). Returns index -> result."""

@@ -34,7 +34,7 @@ def plot_bands(bands, metrics: list[str], x_label: str, path, *, categorical: bo
     """
     rows = math.ceil(len(metrics) / COLUMNS)
     fig, axes = plt.subplots(rows, COLUMNS, figsize=(3.3 * COLUMNS, 2.5 * rows), squeeze=False)
-    categories = list(dict.fromkeys(bands["x"])) if categorical else None
+    categories = list(dict.fromkeys(bands["x"])) if categorical else []
     for ax, metric in zip(axes.flat, metrics):
         shown = bands[[f"{metric}|q{q}" for q in (10, 50, 90)]].to_numpy(float)
         shown = shown[np.isfinite(shown)]
@@ -79,7 +79,7 @@ def plot_heat_maps(panels, row_label: str, col_label: str, path, *, title: str):
         values = np.asarray(values, dtype=float)
         finite = values[np.isfinite(values)]
         if limits is None and finite.size and finite.min() > 0 and finite.max() > 100 * finite.min():
-            norm = LogNorm(finite.min(), finite.max())  # cells a hundred times apart: each stays readable
+            norm: Normalize = LogNorm(finite.min(), finite.max())  # cells a hundred times apart: each stays readable
         else:
             norm = Normalize(*(limits or (None, None)))
         image = ax.imshow(np.ma.masked_invalid(values), cmap=cmap, aspect="auto", norm=norm)

@@ -104,7 +104,7 @@ class CampaignPlan:
         """The column type of each axis: ``int``, ``float``, ``str``, ``bool`` or ``label`` (text)."""
         kinds = {axis.key: _scalar_kind(values) for axis, values in zip(self.spec.grid, self.grid_columns)}
         for axis in self.spec.random:
-            kinds[axis.key] = _scalar_kind(axis.values) if axis.distribution == "choice" else "float"
+            kinds[axis.key] = _scalar_kind(axis.choices()) if axis.distribution == "choice" else "float"
         return kinds
 
     def chunk_runs(self, chunk: int) -> range:

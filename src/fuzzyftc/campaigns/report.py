@@ -112,7 +112,7 @@ class _Campaign:
     def rates(self, key: str | None, kind: str | None):
         never = "".join(f", avg(CASE WHEN NOT {_q(c)} THEN 1.0 ELSE 0.0 END) FILTER (WHERE bounded) "
                         f"AS {_q('never ' + c.removesuffix('.recovered'))}" for c in self.recovered)
-        source = self.source(key, kind) if key else f"(SELECT NULL AS x, {self.group_sql()} AS g, * FROM runs)"
+        source = self.source(key, kind) if key and kind else f"(SELECT NULL AS x, {self.group_sql()} AS g, * FROM runs)"
         return self.con.execute(
             f"SELECT x, g, count(*) AS runs, avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS diverged, "
             f"avg(CASE WHEN error IS NOT NULL THEN 1.0 ELSE 0.0 END) AS raised{never} "
@@ -174,10 +174,10 @@ def _axes_table(plan: CampaignPlan) -> str:
         values = plan.grid_columns[j]
         shown = ", ".join(map(str, values[:12])) + (f", ... ({len(values)} values)" if len(values) > 12 else "")
         rows.append(("grid", escape(axis.key), escape(shown)))
-    for axis in plan.spec.random:
-        params = {k: v for k, v in axis.model_dump().items() if k not in ("key", "distribution") and v is not None}
-        rows.append(("random", escape(axis.key),
-                     escape(f"{axis.distribution}(" + ", ".join(f"{k}={v}" for k, v in params.items()) + ")")))
+    for draw in plan.spec.random:
+        params = {k: v for k, v in draw.model_dump().items() if k not in ("key", "distribution") and v is not None}
+        rows.append(("random", escape(draw.key),
+                     escape(f"{draw.distribution}(" + ", ".join(f"{k}={v}" for k, v in params.items()) + ")")))
     return _table(["axis", "key", "values"], [tuple((r, "") for r in row) for row in rows]) if rows else \
         "<p>No axes: every run is the base scenario with its own seed.</p>"
 

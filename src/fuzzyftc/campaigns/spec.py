@@ -30,14 +30,15 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..scenarios.loader import ScenarioError, _format_location
 
-DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
+Distribution = Literal["uniform", "normal", "loguniform", "choice"]
+DISTRIBUTIONS = get_args(Distribution)
 
 
 class CampaignError(ScenarioError):
@@ -107,8 +108,11 @@ class GridAxis(_Table):
         """The axis values, in order."""
         if self.values is not None:
             return list(self.values)
+        start, stop, num = self.start, self.stop, self.num
+        if start is None or stop is None or num is None:  # the validator requires all three without values
+            raise CampaignError(f"{self.key}: give 'values', or all of 'start', 'stop' and 'num'")
         space = np.geomspace if self.scale == "log" else np.linspace
-        return space(self.start, self.stop, self.num).tolist()
+        return space(start, stop, num).tolist()
 
     def column_values(self) -> list:
         """What the results column holds for each value: the value, or its label."""
@@ -130,7 +134,7 @@ class RandomAxis(_Table):
     """
 
     key: str = Field(min_length=1, description="a dotted scenario key")
-    distribution: Literal[DISTRIBUTIONS] = Field(description="uniform, normal, loguniform or choice")
+    distribution: Distribution = Field(description="uniform, normal, loguniform or choice")
     low: float | None = Field(None, description="lower bound (uniform, loguniform; normal: clip)")
     high: float | None = Field(None, description="upper bound (uniform, loguniform; normal: clip)")
     mean: float | None = Field(None, description="normal: the mean")
@@ -173,31 +177,55 @@ class RandomAxis(_Table):
                 raise ValueError(f"{self.key}: choice values must be numbers, strings or booleans of one type")
         return self
 
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of a uniform or loguniform draw (its validator requires both)."""
+        if self.low is None or self.high is None:
+            raise CampaignError(f"{self.key}: a {self.distribution} draw needs 'low' and 'high'")
+        return self.low, self.high
+
+    def mean_std(self) -> tuple[float, float]:
+        """``(mean, std)`` of a normal draw (its validator requires both)."""
+        if self.mean is None or self.std is None:
+            raise CampaignError(f"{self.key}: a {self.distribution} draw needs 'mean' and 'std'")
+        return self.mean, self.std
+
+    def choices(self) -> list[Any]:
+        """The ``values`` of a choice draw (its validator requires them)."""
+        if self.values is None:
+            raise CampaignError(f"{self.key}: a {self.distribution} draw needs 'values'")
+        return self.values
+
     def draw(self, rng: np.random.Generator):
         """One value from ``rng`` (a plain Python number or string)."""
         if self.distribution == "uniform":
-            return float(rng.uniform(self.low, self.high))
+            low, high = self.bounds()
+            return float(rng.uniform(low, high))
         if self.distribution == "loguniform":
-            return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
+            low, high = self.bounds()
+            return float(math.exp(rng.uniform(math.log(low), math.log(high))))
         if self.distribution == "normal":
-            value = float(rng.normal(self.mean, self.std))
+            mean, std = self.mean_std()
+            value = float(rng.normal(mean, std))
             return min(max(value, -math.inf if self.low is None else self.low),
                        math.inf if self.high is None else self.high)
+        values = self.choices()
         p = None if self.weights is None else np.asarray(self.weights) / sum(self.weights)
-        value = self.values[int(rng.choice(len(self.values), p=p))]
-        return float(value) if _scalar_kind(self.values) == "float" else value
+        value = values[int(rng.choice(len(values), p=p))]
+        return float(value) if _scalar_kind(values) == "float" else value
 
     def representative(self):
         """A value a draw can take (the middle of its range), to check the key against the
         scenario up front; draws that make a run invalid become rows with their error."""
         if self.distribution == "choice":
-            return self.values[0]
+            return self.choices()[0]
         if self.distribution == "normal":
-            return min(max(self.mean, -math.inf if self.low is None else self.low),
+            mean, _ = self.mean_std()
+            return min(max(mean, -math.inf if self.low is None else self.low),
                        math.inf if self.high is None else self.high)
+        low, high = self.bounds()
         if self.distribution == "loguniform":
-            return math.sqrt(self.low * self.high)
-        return 0.5 * (self.low + self.high)
+            return math.sqrt(low * high)
+        return 0.5 * (low + high)
 
 
 class CampaignSection(_Table):
@@ -253,14 +281,17 @@ def _format_error(label: str, exc: ValidationError) -> str:
 
 
 def _model_at(loc: tuple) -> type[BaseModel] | None:
-    model: type[BaseModel] | None = CampaignFile
+    children: dict[tuple[type[BaseModel], str], type[BaseModel]] = {
+        (CampaignFile, "campaign"): CampaignSection, (CampaignSection, "grid"): GridAxis,
+        (CampaignSection, "random"): RandomAxis}
+    model: type[BaseModel] = CampaignFile
     for part in loc:
         if isinstance(part, int):
             continue
-        model = {(CampaignFile, "campaign"): CampaignSection, (CampaignSection, "grid"): GridAxis,
-                 (CampaignSection, "random"): RandomAxis}.get((model, part))
-        if model is None:
+        child = children.get((model, part))
+        if child is None:
             return None
+        model = child
     return model
 
 

@@ -49,7 +49,7 @@ CHECKS = [f"check{j + 1:02d}" for j in range(len(CLAIMS))]
 def measure_claims(result) -> dict:
     """Per check of this run's paper case: ``checkNN`` (met or not) and ``checkNN_value`` (what was
     measured); a check that cannot be evaluated (a diverged run's NaNs) is not met."""
-    out = {}
+    out: dict[str, bool | float] = {}
     for name, claim in zip(CHECKS, CLAIMS):
         if claim.case != result.scenario.name:
             continue
@@ -72,7 +72,7 @@ def score_claims(rows) -> tuple[list[float], dict]:
     r = float(rmse.mean()) if rmse.notna().all() else math.inf
     tracking = r / (1.0 + r) if math.isfinite(r) else 1.0
     failed = len(CHECKS) - sum(met.values())
-    attrs = {name: met[name] for name in CHECKS}
+    attrs: dict[str, bool | float] = {name: met[name] for name in CHECKS}
     attrs.update({f"{name}_value": float(first_value(rows, f"{name}_value")) for name in CHECKS})
     attrs.update({"checks_met": len(CHECKS) - failed, "rmse": r, "runs": int(len(rows)),
                   "failed_runs": int((rows["outcome"] != "completed").sum())})

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 from rich.markup import escape
 
 from ..tuning.command import EXIT_FAILED, EXIT_INTERRUPTED, _fail, console, prepare_folder, trial_progress
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .claims import ClaimsPlan
+    from .run import StudyPlan
 
 
 def study(
@@ -43,6 +47,7 @@ def study(
         import_modules(modules)
     except Exception as exc:  # a user's module: report what it raised
         _fail(f"--module: importing it failed: {type(exc).__name__}: {exc}")
+    plan: ClaimsPlan | StudyPlan
     try:
         raw = read_toml_file(file, "study")
         if "claims" in raw:

@@ -15,13 +15,16 @@ import copy
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
 from ..tuning.files import expand_sets, read_base
 from ..tuning.problem import TuningProblem
 from ..tuning.spec import TuneOptions, TuningError, digest
 from .spec import StudySection
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 
 @dataclass
@@ -107,9 +110,9 @@ def plan_study(spec: StudySection, folder: Path, label: str, modules: tuple[str,
         shared = apply_overrides(copy.deepcopy(base), copy.deepcopy(spec.set), f"{label}: study.set")
         train = expand_sets(shared, spec.train, label)
         test = []
-        for entry in spec.test:
-            for raw in expand_sets(shared, [entry], label):
-                test.append(TestRun(entry.name, entry.family, entry.magnitude, raw["seed"], raw))
+        for test_set in spec.test:
+            for raw in expand_sets(shared, [test_set], label):
+                test.append(TestRun(test_set.name, test_set.family, test_set.magnitude, raw["seed"], raw))
     except ScenarioError as exc:
         raise TuningError(str(exc)) from None
     if spec.budget < len(train):
@@ -142,7 +145,7 @@ class StudyResult:
     studies: dict  # controller -> optuna.Study
     best: dict[str, dict]  # controller -> tuned parameters
     tuning_runs: dict[str, int]  # controller -> simulated runs spent tuning
-    test_rows: object  # pandas.DataFrame: one row per (controller, test run)
+    test_rows: pd.DataFrame  # one row per (controller, test run)
     seconds: dict[str, float] = field(default_factory=dict)  # phase -> wall time
 
 

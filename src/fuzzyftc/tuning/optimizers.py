@@ -27,16 +27,18 @@ from .spec import Parameter
 
 def optuna_distributions(parameters: list[Parameter]) -> dict:
     """Optuna's distribution for each parameter, by key."""
-    from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+    from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution, IntDistribution
 
-    out = {}
+    out: dict[str, BaseDistribution] = {}
     for p in parameters:
         if p.type == "choice":
-            out[p.key] = CategoricalDistribution(list(p.values))
+            out[p.key] = CategoricalDistribution(list(p.choices()))
         elif p.type == "int":
-            out[p.key] = IntDistribution(int(p.low), int(p.high), log=p.log)
+            low, high = p.bounds()
+            out[p.key] = IntDistribution(int(low), int(high), log=p.log)
         else:
-            out[p.key] = FloatDistribution(p.low, p.high, log=p.log)
+            low, high = p.bounds()
+            out[p.key] = FloatDistribution(low, high, log=p.log)
     return out
 
 

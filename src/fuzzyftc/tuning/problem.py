@@ -17,7 +17,10 @@ from typing import Any, Callable
 import numpy as np
 
 from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
-from .spec import Objective, Parameter, TuneOptions, TuningError, digest, statistic
+from .spec import Direction, Objective, Parameter, TuneOptions, TuningError, digest, statistic
+
+#: how a metric without an output prefix combines the outputs' (or inputs') columns: ``across``
+_ACROSS: dict[str, Callable[..., np.ndarray]] = {"max": np.max, "mean": np.mean, "sum": np.sum}
 
 
 def available_metrics(scenario) -> set[str]:
@@ -52,7 +55,7 @@ def run_values(rows, objective: Objective, failure: float) -> np.ndarray:
             raise TuningError(f"metric {term.metric!r}: not a metric of these runs; they have: "
                               f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}")
         values = rows[columns].apply(lambda c: c.astype(float)).to_numpy(dtype=float)
-        combined = {"max": np.max, "mean": np.mean, "sum": np.sum}[objective.across](values, axis=1)
+        combined = _ACROSS[objective.across](values, axis=1)
         with np.errstate(all="ignore"):
             total = total + term.weight * combined ** term.power
     completed = (rows["outcome"] == "completed").to_numpy()
@@ -111,7 +114,7 @@ class TuningProblem:
     identity_extra: dict = field(default_factory=dict)
 
     @property
-    def directions(self) -> list[str]:
+    def directions(self) -> list[Direction]:
         """``minimize`` or ``maximize`` per objective."""
         return [o.direction for o in self.options.objectives]
 

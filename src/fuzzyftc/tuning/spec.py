@@ -40,7 +40,8 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Any, Literal
+from collections.abc import Callable
+from typing import Any, Literal, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -48,7 +49,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ..campaigns.spec import CampaignError
 from ..config_types import Real
 
-SAMPLERS = ("tpe", "cmaes", "nsga2", "pso", "random")
+Sampler = Literal["tpe", "cmaes", "nsga2", "pso", "random"]
+SAMPLERS = get_args(Sampler)
+Direction = Literal["minimize", "maximize"]
 SINGLE_OBJECTIVE_SAMPLERS = ("cmaes", "pso")
 STATISTIC = re.compile(r"^(mean|median|max|min|std|p(\d{1,2}(\.\d+)?))$")
 DEFAULT_FAILURE = 1e6
@@ -95,26 +98,42 @@ class Parameter(Table):
             raise ValueError(f"{self.key}: an int parameter needs integer bounds, got {self.low:g} and {self.high:g}")
         return self
 
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of a float or int parameter (its validator requires both)."""
+        if self.low is None or self.high is None:
+            raise TuningError(f"{self.key}: a {self.type} parameter needs 'low' and 'high'")
+        return self.low, self.high
+
+    def choices(self) -> list[Any]:
+        """The ``values`` of a choice parameter (its validator requires them)."""
+        if self.values is None:
+            raise TuningError(f"{self.key}: a choice needs a non-empty 'values'")
+        return self.values
+
     def from_unit(self, u: float):
         """The value at ``u`` in [0, 1] of the search space (linear, or logarithmic with ``log``)."""
         u = min(max(float(u), 0.0), 1.0)
         if self.type == "choice":
-            return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
+            values = self.choices()
+            return values[min(int(u * len(values)), len(values) - 1)]
+        low, high = self.bounds()
         if self.log:
-            value = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
+            value = math.exp(math.log(low) + u * (math.log(high) - math.log(low)))
         else:
-            value = self.low + u * (self.high - self.low)
+            value = low + u * (high - low)
         if self.type == "int":
-            return int(min(max(round(value), self.low), self.high))
-        return min(max(value, self.low), self.high)
+            return int(min(max(round(value), low), high))
+        return min(max(value, low), high)
 
     def to_unit(self, value) -> float:
         """The inverse of :meth:`from_unit` (a choice maps to the middle of its interval)."""
         if self.type == "choice":
-            return (self.values.index(value) + 0.5) / len(self.values)
+            values = self.choices()
+            return (values.index(value) + 0.5) / len(values)
+        low, high = self.bounds()
         if self.log:
-            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
-        return (value - self.low) / (self.high - self.low)
+            return (math.log(value) - math.log(low)) / (math.log(high) - math.log(low))
+        return (value - low) / (high - low)
 
 
 class Term(Table):
@@ -134,7 +153,7 @@ class Objective(Table):
     statistic: str = Field("mean", description="over the runs: mean, median, max, min, std or pNN (a percentile)")
     across: Literal["max", "mean", "sum"] = Field("max", description="how a metric without an output prefix combines "
                                                                      "the outputs (or inputs): the worst, mean or sum")
-    direction: Literal["minimize", "maximize"] = Field("minimize", description="minimize or maximize")
+    direction: Direction = Field("minimize", description="minimize or maximize")
 
     @model_validator(mode="after")
     def _one_way(self):
@@ -185,7 +204,7 @@ class ScenarioSet(Table):
 class TuneOptions(Table):
     """What the search does: sampler, budget, batching, seed (shared by tuning and study files)."""
 
-    sampler: Literal[SAMPLERS] = Field("tpe", description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
+    sampler: Sampler = Field("tpe", description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
                                                           "pso (particle swarm, nevergrad; one objective) or random")
     batch: int = Field(8, ge=1, le=1024, description="candidates asked at once and evaluated as one batch, 1 to 1024")
     population: int | None = Field(None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso "
@@ -266,7 +285,7 @@ def format_errors(label: str, exc: ValidationError, root: type[BaseModel]) -> st
         where = _format_location(loc)
         msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
-            model = root
+            model: type[BaseModel] | None = root
             for part in loc[:-1]:
                 model = _field_model(model, part)
             allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
@@ -314,8 +333,13 @@ def digest(value) -> str:
     return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
 
 
+#: the statistics of :func:`statistic` other than the percentiles
+_REDUCTIONS: dict[str, Callable[[np.ndarray], Any]] = {
+    "mean": np.mean, "median": np.median, "max": np.max, "min": np.min, "std": np.std}
+
+
 def statistic(values: np.ndarray, name: str) -> float:
     """``name`` (mean, median, max, min, std, pNN) of ``values``."""
     if name.startswith("p"):
         return float(np.percentile(values, float(name[1:])))
-    return float({"mean": np.mean, "median": np.median, "max": np.max, "min": np.min, "std": np.std}[name](values))
+    return float(_REDUCTIONS[name](values))
