@@ -16,7 +16,20 @@ from .simulation import RunControl, RunSummary, SimulationResult, metrics_frame,
 __version__ = "0.2.0"
 
 __all__ = [
-    "Plant", "Scenario", "ScenarioError", "SimulationResult", "dump_scenario", "get_plant",
-    "load_scenario", "metrics_frame", "plant_dynamics", "plant_names", "preset_names", "register_plant",
-    "RunControl", "RunSummary", "simulate", "simulate_batch",
+    "Plant",
+    "Scenario",
+    "ScenarioError",
+    "SimulationResult",
+    "dump_scenario",
+    "get_plant",
+    "load_scenario",
+    "metrics_frame",
+    "plant_dynamics",
+    "plant_names",
+    "preset_names",
+    "register_plant",
+    "RunControl",
+    "RunSummary",
+    "simulate",
+    "simulate_batch",
 ]

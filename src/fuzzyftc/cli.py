@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Literal, Optional, get_args, get_origin
+from typing import Annotated, Literal, get_args, get_origin
 
 import typer
 from rich.console import Console
@@ -20,11 +20,16 @@ from rich.markup import escape
 from .campaigns.cli import campaign_app
 from .scenarios import ScenarioError, dump_scenario, load_scenario, preset_names
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study.",
+)
 console = Console()
 errors = Console(stderr=True)
 app.add_typer(campaign_app, name="campaign")  # fuzzyftc campaign run | report | scenario
+
 
 def _version(value: bool):
     if value:
@@ -36,8 +41,9 @@ def _version(value: bool):
 
 @app.callback()
 def _options(
-    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
-                                          help="Print the version and exit")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit")
+    ] = False,
 ):
     """Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study."""
 
@@ -47,12 +53,21 @@ EXIT_DIVERGED = 3
 EXIT_PLANT_ERROR = 4
 EXIT_INTERRUPTED = 130
 
-SetOption = Annotated[Optional[list[str]], typer.Option(
-    "--set", "-s", help="Override a scenario key, KEY=VALUE (value read as TOML), e.g. controller.gamma=3")]
-ModuleOption = Annotated[Optional[list[str]], typer.Option(
-    "--module", "--plant-module",
-    help="Import a Python module or .py file that registers plants or controllers (register_plant, "
-         "register_controller)")]
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set", "-s", help="Override a scenario key, KEY=VALUE (value read as TOML), e.g. controller.gamma=3"
+    ),
+]
+ModuleOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--module",
+        "--plant-module",
+        help="Import a Python module or .py file that registers plants or controllers (register_plant, "
+        "register_controller)",
+    ),
+]
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT):
@@ -98,8 +113,12 @@ def run(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write the results into")] = Path("out/run"),
     set_: SetOption = None,
     module: ModuleOption = None,
-    no_trajectory: Annotated[bool, typer.Option(
-        "--no-trajectory", help="Keep the metrics only: no trajectory files or figure, memory independent of T")] = False,
+    no_trajectory: Annotated[
+        bool,
+        typer.Option(
+            "--no-trajectory", help="Keep the metrics only: no trajectory files or figure, memory independent of T"
+        ),
+    ] = False,
 ):
     """Simulate one scenario; write trajectory.csv/.parquet, metrics.json, figure.png, scenario.toml."""
     from .outputs import atomic_folder, check_output_folder, write_run
@@ -121,9 +140,12 @@ def run(
     if result.outcome == "plant_error":
         _fail(f"{sc.name}: {result.failure}; outputs written up to then in {out}, marked invalid", EXIT_PLANT_ERROR)
     if result.diverged:
-        _fail(f"{sc.name}: the run diverged at t = {result.diverged_at:g} s "
-              f"(a non-finite value or a state beyond sim.divergence_bound = {sc.sim.divergence_bound:g}); "
-              f"outputs written up to then in {out}", EXIT_DIVERGED)
+        _fail(
+            f"{sc.name}: the run diverged at t = {result.diverged_at:g} s "
+            f"(a non-finite value or a state beyond sim.divergence_bound = {sc.sim.divergence_bound:g}); "
+            f"outputs written up to then in {out}",
+            EXIT_DIVERGED,
+        )
 
 
 def _summary(result, out):
@@ -134,22 +156,30 @@ def _summary(result, out):
     table.add_column("output")
     for col in ("rmse", "rmse last 1/4", "peak after fault", "recovery [s]"):
         table.add_column(col, justify="right")
+
     def fmt(value, spec=".4f"):
         if value is None:
             return "—"
         return "never" if value == float("inf") else format(value, spec)
 
     for name, v in m["outputs"].items():
-        table.add_row(name, fmt(v["rmse"]), fmt(v["rmse_last_quarter"]), fmt(v.get("peak_after_fault")),
-                      fmt(v.get("recovery_time"), ".2f"))
+        table.add_row(
+            name,
+            fmt(v["rmse"]),
+            fmt(v["rmse_last_quarter"]),
+            fmt(v.get("peak_after_fault")),
+            fmt(v.get("recovery_time"), ".2f"),
+        )
     console.print(table)
     limited = result.scenario.actuator.limit is not None
     for name, v in m["inputs"].items():
         finals = "".join(f", {key[:-6]}(T) {fmt(value, '.3f')}" for key, value in v.items() if key.endswith("_final"))
         saturated = f", saturated {fmt(v['saturated_time'], '.2f')} s" if limited else ""
-        console.print(f"  {name}: peak {fmt(v['u_peak'], '.3f')}, rms {fmt(v['u_rms'], '.3f')}, chattering "
-                      f"{fmt(v['chattering'], '.1f')}/s, energy {fmt(v['energy'], '.4g')}{saturated}{finals}",
-                      highlight=False)
+        console.print(
+            f"  {name}: peak {fmt(v['u_peak'], '.3f')}, rms {fmt(v['u_rms'], '.3f')}, chattering "
+            f"{fmt(v['chattering'], '.1f')}/s, energy {fmt(v['energy'], '.4g')}{saturated}{finals}",
+            highlight=False,
+        )
     console.print(f"written to {out}/", highlight=False)
 
 
@@ -184,8 +214,7 @@ def controllers(
     _import_modules(module)
     for kind in controller_kinds():
         controller = get_controller(kind)
-        table = Table(title=f"[bold]{kind}[/]: {escape(controller.description)}", title_justify="left",
-                      show_edge=False)
+        table = Table(title=f"[bold]{kind}[/]: {escape(controller.description)}", title_justify="left", show_edge=False)
         table.add_column("key", style="bold")
         table.add_column("default")
         table.add_column("meaning")
@@ -197,9 +226,14 @@ def controllers(
             meaning = (field.description or "") + (f" (one of: {', '.join(choices)})" if choices else "")
             table.add_row(name, escape("none" if default is None else repr(default)), escape(meaning))
         console.print(table)
-        console.print(escape(f"  logs: {', '.join(controller.signals) or 'nothing'}; "
-                             f"uses the [fuzzy] section: {'yes' if controller.uses_fuzzy else 'no'}") + "\n",
-                      highlight=False)
+        console.print(
+            escape(
+                f"  logs: {', '.join(controller.signals) or 'nothing'}; "
+                f"uses the [fuzzy] section: {'yes' if controller.uses_fuzzy else 'no'}"
+            )
+            + "\n",
+            highlight=False,
+        )
 
 
 @app.command()

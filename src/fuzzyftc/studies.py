@@ -16,8 +16,8 @@ Note the scale: ``P`` is linear in ``Q``, so ``s = e^T P B`` and with it the ada
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -72,31 +72,39 @@ class GainSweep:
         clean = lambda a: [[None if not math.isfinite(v) else v for v in row] for row in np.asarray(a).tolist()]
         return {
             "method": "K = [p^2, 2p] (double pole at -p), Q = q I; objective = mean tracking RMSE over "
-                      "both outputs and the cases; inf if any run diverges; chosen: the best pair whose "
-                      "next larger q on the grid also stays bounded",
-            "poles": list(self.poles), "q_scales": list(self.q_scales), "cases": list(self.cases),
+            "both outputs and the cases; inf if any run diverges; chosen: the best pair whose "
+            "next larger q on the grid also stays bounded",
+            "poles": list(self.poles),
+            "q_scales": list(self.q_scales),
+            "cases": list(self.cases),
             "objective": clean(self.objective),
             "per_case": {k: clean(v) for k, v in self.per_case.items()},
             "best": {"pole": best_p, "q": best_q, "K": error_dynamics_gain(best_p), "Q": best_q},
         }
 
 
-def gain_sweep(poles=DEFAULT_POLES, q_scales=DEFAULT_Q_SCALES, cases=PAPER_CASES, overrides=None,
-               progress: Callable[[int], None] | None = None) -> GainSweep:
+def gain_sweep(
+    poles=DEFAULT_POLES,
+    q_scales=DEFAULT_Q_SCALES,
+    cases=PAPER_CASES,
+    overrides=None,
+    progress: Callable[[int], None] | None = None,
+) -> GainSweep:
     """Run every case for every ``(p, q)`` and score the pairs (see the module docstring)."""
     grid = [(p, q) for p in poles for q in q_scales]
     scenarios = [
         load_scenario(case, {**(overrides or {}), "controller.K": error_dynamics_gain(p), "controller.Q": q})
-        for p, q in grid for case in cases
+        for p, q in grid
+        for case in cases
     ]
     results = simulate_batch(scenarios, keep="metrics", progress=progress or False)
     shape = (len(poles), len(q_scales))
     objective = np.empty(shape)
     diverged = np.zeros(shape, dtype=bool)
     per_case = {case: np.empty(shape) for case in cases}
-    for idx, (p, q) in enumerate(grid):
+    for idx in range(len(grid)):
         r, c = divmod(idx, len(q_scales))
-        chunk = results[idx * len(cases):(idx + 1) * len(cases)]
+        chunk = results[idx * len(cases) : (idx + 1) * len(cases)]
         objective[r, c] = tracking_objective(chunk)
         diverged[r, c] = any(res.diverged for res in chunk)
         for case, res in zip(cases, chunk):

@@ -23,5 +23,16 @@ from .run import run_campaign
 from .spec import CampaignError
 from .storage import load_results, read_manifest
 
-__all__ = ["CampaignError", "CampaignPlan", "RunPoint", "load_plan", "load_results", "plan_from_manifest",
-           "read_manifest", "RunEvaluator", "run_campaign", "run_streams", "write_report"]
+__all__ = [
+    "CampaignError",
+    "CampaignPlan",
+    "RunPoint",
+    "load_plan",
+    "load_results",
+    "plan_from_manifest",
+    "read_manifest",
+    "RunEvaluator",
+    "run_campaign",
+    "run_streams",
+    "write_report",
+]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -28,8 +28,15 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT):
 
 
 def _progress_bar():
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        ProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
     from rich.text import Text
 
     class RunsPerSecond(ProgressColumn):
@@ -37,25 +44,45 @@ def _progress_bar():
             speed = task.finished_speed or task.speed
             return Text(f"{speed:,.0f} runs/s" if speed else "- runs/s", style="progress.data.speed")
 
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), RunsPerSecond(),
-                    TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TextColumn("ETA"),
-                    TimeRemainingColumn(), console=console)
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        RunsPerSecond(),
+        TextColumn("failures {task.fields[failures]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+    )
 
 
 @campaign_app.command("run")
 def run_command(
     file: Annotated[Path, typer.Argument(help="The campaign file (TOML with a [campaign] table)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The results folder")] = Path("out/campaign"),
-    scheduler: Annotated[Optional[str], typer.Option(help="Address of an existing Dask scheduler, "
-                                                          "e.g. tcp://10.0.0.5:8786; default: a local cluster")] = None,
-    workers: Annotated[Optional[int], typer.Option(min=1, help="Local cluster: worker processes (default: one "
-                                                               "per core); --scheduler: wait for this many")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="Continue a stopped campaign in --out: compute only "
-                                                          "the missing chunks")] = False,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786; default: a local cluster"),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="Local cluster: worker processes (default: one per core); --scheduler: wait for this many"
+        ),
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue a stopped campaign in --out: compute only the missing chunks")
+    ] = False,
     report: Annotated[bool, typer.Option(help="Write DIR/report.html at the end")] = True,
-    module: Annotated[Optional[list[str]], typer.Option(
-        "--module", "--plant-module", help="A module or .py file that registers plants or controllers "
-                                           "(imported on every worker)")] = None,
+    module: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--module",
+            "--plant-module",
+            help="A module or .py file that registers plants or controllers (imported on every worker)",
+        ),
+    ] = None,
 ):
     """Run a campaign; write DIR/manifest.json, DIR/results/part-*.parquet and DIR/report.html."""
     from .plan import load_plan
@@ -71,9 +98,12 @@ def run_command(
         plan = load_plan(file, modules)
     except CampaignError as exc:
         _fail(str(exc))
-    console.print(f"[bold]{escape(plan.spec.name)}[/]: {plan.n_runs:,} runs ({plan.n_points:,} grid points x "
-                  f"{plan.spec.replications} replications) in {plan.n_chunks:,} chunks of {plan.spec.chunk}; "
-                  f"campaign {plan.hash[:12]}", highlight=False)
+    console.print(
+        f"[bold]{escape(plan.spec.name)}[/]: {plan.n_runs:,} runs ({plan.n_points:,} grid points x "
+        f"{plan.spec.replications} replications) in {plan.n_chunks:,} chunks of {plan.spec.chunk}; "
+        f"campaign {plan.hash[:12]}",
+        highlight=False,
+    )
     bar = _progress_bar()
     task = None
 
@@ -85,8 +115,11 @@ def run_command(
             console.print(f"resuming: {progress.skipped_runs:,} runs already done", highlight=False)
         if progress.versions_changed:
             changes = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in progress.versions_changed.items())
-            errors.print(f"[yellow]warning:[/] the parts done so far were computed with other versions ({escape(changes)}); "
-                         "results may differ in the last bits", highlight=False)
+            errors.print(
+                f"[yellow]warning:[/] the parts done so far were computed with other versions ({escape(changes)}); "
+                "results may differ in the last bits",
+                highlight=False,
+            )
         task = bar.add_task("runs", total=progress.total_runs, completed=progress.skipped_runs, failures=0)
         bar.start()
 
@@ -94,20 +127,27 @@ def run_command(
         bar.update(task, advance=runs, failures=progress.failures)
 
     try:
-        progress = run_campaign(plan, out, scheduler=scheduler, workers=workers, resume=resume,
-                                on_start=on_start, on_chunk=on_chunk)
+        progress = run_campaign(
+            plan, out, scheduler=scheduler, workers=workers, resume=resume, on_start=on_start, on_chunk=on_chunk
+        )
     except CampaignError as exc:
         bar.stop()
         _fail(str(exc), EXIT_FAILED if isinstance(exc, CampaignFailed) else EXIT_BAD_INPUT)
     except KeyboardInterrupt:
         bar.stop()
-        _fail(f"interrupted; the chunks written are kept: continue with "
-              f"fuzzyftc campaign run {file} --out {out} --resume", EXIT_FAILED)
+        _fail(
+            f"interrupted; the chunks written are kept: continue with "
+            f"fuzzyftc campaign run {file} --out {out} --resume",
+            EXIT_FAILED,
+        )
     bar.stop()
     if progress.done_runs:
-        console.print(f"{progress.done_runs:,} runs in {progress.seconds:.1f} s "
-                      f"({progress.done_runs / max(progress.seconds, 1e-9):,.0f} runs/s): "
-                      f"{progress.diverged} diverged, {progress.errors} raised", highlight=False)
+        console.print(
+            f"{progress.done_runs:,} runs in {progress.seconds:.1f} s "
+            f"({progress.done_runs / max(progress.seconds, 1e-9):,.0f} runs/s): "
+            f"{progress.diverged} diverged, {progress.errors} raised",
+            highlight=False,
+        )
     else:
         console.print("nothing to run: every chunk is done", highlight=False)
     console.print(f"results: {out}/results/", highlight=False)

@@ -23,8 +23,9 @@ With ``measure``, the task keeps the whole trajectories (``keep="full"``) and ad
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -54,8 +55,9 @@ def simulate_each(scenarios: dict, errors: dict, keep: Keep = "metrics") -> dict
         return results
 
 
-def simulate_runs(runs: Sequence[tuple[int, dict]], modules: tuple[str, ...] = (),
-                  measure: Callable[[Any], dict] | None = None) -> list[dict]:
+def simulate_runs(
+    runs: Sequence[tuple[int, dict]], modules: tuple[str, ...] = (), measure: Callable[[Any], dict] | None = None
+) -> list[dict]:
     """The Dask task: rows of the runs ``(index, raw scenario)``, in order."""
     from ..scenarios import ScenarioError
     from ..scenarios.loader import validate_scenario
@@ -78,8 +80,14 @@ def simulate_runs(runs: Sequence[tuple[int, dict]], modules: tuple[str, ...] = (
         row = {"run": index, "name": raw.get("name"), "seed": raw.get("seed")}
         metrics = metric_rows.get(index, {})
         failure = metrics.pop("failure", None)
-        row.update({"outcome": metrics.pop("outcome", None), "bounded": metrics.pop("bounded", None),
-                    "diverged_at": metrics.pop("diverged_at", None), "error": errors.get(index) or failure})
+        row.update(
+            {
+                "outcome": metrics.pop("outcome", None),
+                "bounded": metrics.pop("bounded", None),
+                "diverged_at": metrics.pop("diverged_at", None),
+                "error": errors.get(index) or failure,
+            }
+        )
         row.update(metrics)
         if measure is not None and index in results:
             row.update(measure(results[index]))
@@ -105,8 +113,15 @@ class RunEvaluator:
         A client to use instead of starting one (it is not closed).
     """
 
-    def __init__(self, *, scheduler: str | None = None, workers: int | None = None, chunk: int = DEFAULT_CHUNK,
-                 modules: tuple[str, ...] = (), client=None):
+    def __init__(
+        self,
+        *,
+        scheduler: str | None = None,
+        workers: int | None = None,
+        chunk: int = DEFAULT_CHUNK,
+        modules: tuple[str, ...] = (),
+        client=None,
+    ):
         if chunk < 1:
             raise ValueError(f"chunk = {chunk}: must be >= 1")
         self.scheduler, self.workers, self.chunk, self.modules = scheduler, workers, chunk, tuple(modules)
@@ -114,7 +129,7 @@ class RunEvaluator:
         self._stack = ExitStack()
         self.simulated = 0  # runs this evaluator has sent to the engine
 
-    def __enter__(self) -> "RunEvaluator":
+    def __enter__(self) -> RunEvaluator:
         if self.client is None:
             from .run import dask_client
 
@@ -129,14 +144,14 @@ class RunEvaluator:
         """The Dask dashboard's address, or None."""
         return getattr(self.client, "dashboard_link", None)
 
-    def evaluate(self, raws: Sequence[dict], measure: Callable[[Any], dict] | None = None) -> "pd.DataFrame":
+    def evaluate(self, raws: Sequence[dict], measure: Callable[[Any], dict] | None = None) -> pd.DataFrame:
         """One row per raw scenario of ``raws``, in their order (see the module docstring)."""
         import pandas as pd
 
         if self.client is None:
             raise RuntimeError("RunEvaluator: use it in a with block (it starts the cluster)")
         indexed = list(enumerate(raws))
-        chunks = [indexed[j:j + self.chunk] for j in range(0, len(indexed), self.chunk)]
+        chunks = [indexed[j : j + self.chunk] for j in range(0, len(indexed), self.chunk)]
         futures = [self.client.submit(simulate_runs, chunk, self.modules, measure, pure=False) for chunk in chunks]
         rows = [row for future in futures for row in future.result()]
         self.simulated += len(rows)

@@ -11,9 +11,9 @@ import math
 import matplotlib
 
 matplotlib.use("Agg")  # figures are written to files; no display is needed
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import LogNorm, Normalize  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LogNorm, Normalize
 
 COLUMNS = 4
 
@@ -43,11 +43,23 @@ def plot_bands(bands, metrics: list[str], x_label: str, path, *, categorical: bo
         for group, frame in bands.groupby("group", sort=False):
             x = np.array([categories.index(v) for v in frame["x"]]) if categorical else frame["x"].to_numpy(float)
             median = frame[f"{metric}|q50"].to_numpy(float)
-            line, = ax.plot(x, median, marker="o", ms=3, lw=1.2, label=str(group))
-            ax.fill_between(x, frame[f"{metric}|q25"].to_numpy(float), frame[f"{metric}|q75"].to_numpy(float),
-                            color=line.get_color(), alpha=0.25, lw=0)
-            ax.fill_between(x, frame[f"{metric}|q10"].to_numpy(float), frame[f"{metric}|q90"].to_numpy(float),
-                            color=line.get_color(), alpha=0.12, lw=0)
+            (line,) = ax.plot(x, median, marker="o", ms=3, lw=1.2, label=str(group))
+            ax.fill_between(
+                x,
+                frame[f"{metric}|q25"].to_numpy(float),
+                frame[f"{metric}|q75"].to_numpy(float),
+                color=line.get_color(),
+                alpha=0.25,
+                lw=0,
+            )
+            ax.fill_between(
+                x,
+                frame[f"{metric}|q10"].to_numpy(float),
+                frame[f"{metric}|q90"].to_numpy(float),
+                color=line.get_color(),
+                alpha=0.12,
+                lw=0,
+            )
         ax.set_title(metric, fontsize=9)
         ax.tick_params(labelsize=7)
         if categorical:
@@ -55,7 +67,7 @@ def plot_bands(bands, metrics: list[str], x_label: str, path, *, categorical: bo
         elif log_x:
             ax.set_xscale("log")
         ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(metrics):]:
+    for ax in list(axes.flat)[len(metrics) :]:
         ax.set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel(x_label, fontsize=8)
@@ -73,8 +85,15 @@ def plot_heat_maps(panels, row_label: str, col_label: str, path, *, title: str):
     (``limits``: ``(vmin, vmax)`` of the colour scale, or None for the data's range, logarithmic
     where it spans more than a factor of 100), every cell annotated; NaN cells (no completed run)
     are blank and marked."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(0.9 * max(len(p[2]) for p in panels) * len(panels) + 3.5 * len(panels),
-                                                      0.45 * max(len(p[1]) for p in panels) + 2.2), squeeze=False)
+    fig, axes = plt.subplots(
+        1,
+        len(panels),
+        figsize=(
+            0.9 * max(len(p[2]) for p in panels) * len(panels) + 3.5 * len(panels),
+            0.45 * max(len(p[1]) for p in panels) + 2.2,
+        ),
+        squeeze=False,
+    )
     for ax, (caption, rows, cols, values, fmt, cmap, limits) in zip(axes.flat, panels):
         values = np.asarray(values, dtype=float)
         finite = values[np.isfinite(values)]
@@ -90,8 +109,15 @@ def plot_heat_maps(panels, row_label: str, col_label: str, path, *, title: str):
         for r in range(values.shape[0]):
             for c in range(values.shape[1]):
                 v = values[r, c]
-                ax.text(c, r, fmt.format(v) if np.isfinite(v) else "none", ha="center", va="center", fontsize=6,
-                        color="black" if np.isfinite(v) else "red")
+                ax.text(
+                    c,
+                    r,
+                    fmt.format(v) if np.isfinite(v) else "none",
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    color="black" if np.isfinite(v) else "red",
+                )
         fig.colorbar(image, ax=ax, fraction=0.05)
         ax.set_title(caption, fontsize=9)
     fig.suptitle(title, fontsize=10, x=0.01, ha="left")

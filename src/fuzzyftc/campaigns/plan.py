@@ -125,8 +125,9 @@ class CampaignPlan:
         if not 0 <= run < self.n_runs:
             raise CampaignError(f"run {run}: out of range; this campaign has runs 0 to {self.n_runs - 1}")
         point, replication = divmod(run, self.spec.replications)
-        values = {axis.key: self.grid_points[j][k]
-                  for j, (axis, k) in enumerate(zip(self.spec.grid, self.grid_index(point)))}
+        values = {
+            axis.key: self.grid_points[j][k] for j, (axis, k) in enumerate(zip(self.spec.grid, self.grid_index(point)))
+        }
         rng, seed = run_streams(self.spec.seed, run)
         for axis in self.spec.random:
             values[axis.key] = axis.draw(rng)
@@ -156,7 +157,8 @@ class CampaignPlan:
         if self.spec.random:
             return validate_scenario(self.raw_scenario(point), self._label(point.run))
         return _grid_point_scenario(self, point.point).model_copy(
-            update={"seed": point.seed, "name": self.run_name(point.run)})
+            update={"seed": point.seed, "name": self.run_name(point.run)}
+        )
 
     def _label(self, run: int) -> str:
         return f"{self.spec.name} run {run}"
@@ -187,8 +189,9 @@ class CampaignPlan:
 def _grid_point_scenario(plan: CampaignPlan, point: int):
     """The validated scenario of grid point ``point`` (seed and name of its first run); pure in
     ``(plan, point)``, so each process validates a grid point once."""
-    return validate_scenario(plan.raw_scenario(plan.run_point(point * plan.spec.replications)),
-                             f"{plan.spec.name} grid point {point}")
+    return validate_scenario(
+        plan.raw_scenario(plan.run_point(point * plan.spec.replications)), f"{plan.spec.name} grid point {point}"
+    )
 
 
 def load_plan(path: str | Path, modules: tuple[str, ...] = ()) -> CampaignPlan:

@@ -55,14 +55,17 @@ class _Campaign:
         keys = self.plan.axis_keys
         self.group = next((k for k in keys if k in ("controller.kind", "controller")), None)
         shared_controller = self.plan._shared.get("controller", {})
-        self.single_group = (shared_controller.get("kind", DEFAULT_KIND) if isinstance(shared_controller, dict)
-                             else DEFAULT_KIND)
+        self.single_group = (
+            shared_controller.get("kind", DEFAULT_KIND) if isinstance(shared_controller, dict) else DEFAULT_KIND
+        )
         first_output = self.metrics[0].split(".")[0] if self.metrics else "y1"
         default = f"{first_output}.rmse_after_fault"
         self.headline = spec.metric or (default if default in self.metrics else f"{first_output}.rmse")
         if self.headline not in self.metrics:
-            raise CampaignError(f"campaign.metric = {self.headline!r}: not a metric of these results; "
-                                f"they have: {', '.join(self.metrics)}")
+            raise CampaignError(
+                f"campaign.metric = {self.headline!r}: not a metric of these results; "
+                f"they have: {', '.join(self.metrics)}"
+            )
         if self.headline in self.metrics:  # the headline metric's panel first
             self.metrics.remove(self.headline)
             self.metrics.insert(0, self.headline)
@@ -81,15 +84,27 @@ class _Campaign:
             if axis.key == self.group:
                 continue
             numeric = kinds[axis.key] in ("int", "float")
-            out.append((axis.key, "numeric" if numeric else "category", None if numeric else
-                        [str(v) for v in dict.fromkeys(columns)], axis.scale == "log"))
+            out.append(
+                (
+                    axis.key,
+                    "numeric" if numeric else "category",
+                    None if numeric else [str(v) for v in dict.fromkeys(columns)],
+                    axis.scale == "log",
+                )
+            )
         for axis in self.plan.spec.random:
             if axis.key == self.group:
                 continue
             if axis.distribution == "choice":
                 numeric = kinds[axis.key] in ("int", "float")
-                out.append((axis.key, "numeric" if numeric else "category",
-                            None if numeric else [str(v) for v in dict.fromkeys(axis.values)], False))
+                out.append(
+                    (
+                        axis.key,
+                        "numeric" if numeric else "category",
+                        None if numeric else [str(v) for v in dict.fromkeys(axis.values)],
+                        False,
+                    )
+                )
             else:
                 out.append((axis.key, "binned", None, axis.distribution == "loguniform"))
         return out
@@ -98,40 +113,50 @@ class _Campaign:
         """A subquery with ``x`` (the axis, or its bin's mean) and ``g`` (the group) on every run."""
         group = self.group_sql()
         if kind == "binned":
-            return (f"(SELECT avg({_q(key)}) OVER (PARTITION BY bin) AS x, {group} AS g, * FROM "
-                    f"(SELECT ntile({BINS}) OVER (ORDER BY {_q(key)}) AS bin, * FROM runs))")
+            return (
+                f"(SELECT avg({_q(key)}) OVER (PARTITION BY bin) AS x, {group} AS g, * FROM "
+                f"(SELECT ntile({BINS}) OVER (ORDER BY {_q(key)}) AS bin, * FROM runs))"
+            )
         x = f"CAST({_q(key)} AS VARCHAR)" if kind == "category" else _q(key)
         return f"(SELECT {x} AS x, {group} AS g, * FROM runs)"
 
     def outcome(self) -> dict:
         row = self.con.execute(
             "SELECT count(*), count(*) FILTER (WHERE bounded), count(*) FILTER (WHERE diverged_at IS NOT NULL), "
-            "count(*) FILTER (WHERE error IS NOT NULL) FROM runs").fetchone()
+            "count(*) FILTER (WHERE error IS NOT NULL) FROM runs"
+        ).fetchone()
         return dict(zip(("runs", "completed", "diverged", "raised"), row))
 
     def rates(self, key: str | None, kind: str | None):
-        never = "".join(f", avg(CASE WHEN NOT {_q(c)} THEN 1.0 ELSE 0.0 END) FILTER (WHERE bounded) "
-                        f"AS {_q('never ' + c.removesuffix('.recovered'))}" for c in self.recovered)
+        never = "".join(
+            f", avg(CASE WHEN NOT {_q(c)} THEN 1.0 ELSE 0.0 END) FILTER (WHERE bounded) "
+            f"AS {_q('never ' + c.removesuffix('.recovered'))}"
+            for c in self.recovered
+        )
         source = self.source(key, kind) if key and kind else f"(SELECT NULL AS x, {self.group_sql()} AS g, * FROM runs)"
         return self.con.execute(
             f"SELECT x, g, count(*) AS runs, avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS diverged, "
             f"avg(CASE WHEN error IS NOT NULL THEN 1.0 ELSE 0.0 END) AS raised{never} "
-            f"FROM {source} GROUP BY x, g ORDER BY g, x").df()
+            f"FROM {source} GROUP BY x, g ORDER BY g, x"
+        ).df()
 
     def bands(self, key: str, kind: str):
         import pandas as pd
 
         quantiles = "[" + ", ".join(map(str, QUANTILES)) + "]"
-        select = ", ".join(f"quantile_cont({_q(m)}, {quantiles}) FILTER (WHERE isfinite({_q(m)})) AS {_q(m)}"
-                           for m in self.metrics)
-        frame = self.con.execute(f"SELECT x, g AS \"group\", {select} FROM {self.source(key, kind)} "
-                                 f"WHERE bounded GROUP BY x, g ORDER BY g, x").df()
+        select = ", ".join(
+            f"quantile_cont({_q(m)}, {quantiles}) FILTER (WHERE isfinite({_q(m)})) AS {_q(m)}" for m in self.metrics
+        )
+        frame = self.con.execute(
+            f'SELECT x, g AS "group", {select} FROM {self.source(key, kind)} WHERE bounded GROUP BY x, g ORDER BY g, x'
+        ).df()
         columns = {}
         for m in self.metrics:
             values = frame.pop(m)
             for j, q in enumerate(QUANTILES):
-                columns[f"{m}|q{round(q * 100)}"] = [float(v[j]) if hasattr(v, "__len__") and len(v) else float("nan")
-                                                     for v in values]
+                columns[f"{m}|q{round(q * 100)}"] = [
+                    float(v[j]) if hasattr(v, "__len__") and len(v) else float("nan") for v in values
+                ]
         return pd.concat([frame, pd.DataFrame(columns, index=frame.index)], axis=1)
 
     def heat(self, row_key: str, col_key: str, group_value):
@@ -143,7 +168,8 @@ class _Campaign:
             f"SELECT CAST({_q(row_key)} AS VARCHAR) AS r, CAST({_q(col_key)} AS VARCHAR) AS c, "
             f"median({h}) FILTER (WHERE bounded AND isfinite({h})) AS m, "
             f"avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS d "
-            f"FROM (SELECT {self.group_sql()} AS g, * FROM runs) {where} GROUP BY r, c").df()
+            f"FROM (SELECT {self.group_sql()} AS g, * FROM runs) {where} GROUP BY r, c"
+        ).df()
 
     def worst(self, condition: str, order: str, per_group: int | None = None):
         """The first runs by ``order`` that meet ``condition`` (``per_group``: that many per
@@ -152,8 +178,10 @@ class _Campaign:
         columns = f"run, {keys + ', ' if keys else ''}diverged_at, error, {_q(self.headline)}"
         source = f"(SELECT {self.group_sql()} AS g, * FROM runs) WHERE {condition}"
         if per_group:
-            query = (f"SELECT {columns} FROM {source} QUALIFY row_number() OVER (PARTITION BY g ORDER BY {order}) "
-                     f"<= {per_group} ORDER BY g, {order}")
+            query = (
+                f"SELECT {columns} FROM {source} QUALIFY row_number() OVER (PARTITION BY g ORDER BY {order}) "
+                f"<= {per_group} ORDER BY g, {order}"
+            )
         else:
             query = f"SELECT {columns} FROM {source} ORDER BY {order} LIMIT {WORST}"
         total = self.con.execute(f"SELECT count(*) FROM {source}").fetchone()[0]
@@ -176,22 +204,37 @@ def _axes_table(plan: CampaignPlan) -> str:
         rows.append(("grid", escape(axis.key), escape(shown)))
     for draw in plan.spec.random:
         params = {k: v for k, v in draw.model_dump().items() if k not in ("key", "distribution") and v is not None}
-        rows.append(("random", escape(draw.key),
-                     escape(f"{draw.distribution}(" + ", ".join(f"{k}={v}" for k, v in params.items()) + ")")))
-    return _table(["axis", "key", "values"], [tuple((r, "") for r in row) for row in rows]) if rows else \
-        "<p>No axes: every run is the base scenario with its own seed.</p>"
+        rows.append(
+            (
+                "random",
+                escape(draw.key),
+                escape(f"{draw.distribution}(" + ", ".join(f"{k}={v}" for k, v in params.items()) + ")"),
+            )
+        )
+    return (
+        _table(["axis", "key", "values"], [tuple((r, "") for r in row) for row in rows])
+        if rows
+        else "<p>No axes: every run is the base scenario with its own seed.</p>"
+    )
 
 
 def _rates_table(frame, key: str | None, campaign: _Campaign) -> str:
     never = [c for c in frame.columns if c.startswith("never ")]
-    headers = ([key] if key else []) + ["controller", "runs", "diverged", "raised"] + \
-        [f"never recovered ({c.removeprefix('never ')})" for c in never]
+    headers = (
+        ([key] if key else [])
+        + ["controller", "runs", "diverged", "raised"]
+        + [f"never recovered ({c.removeprefix('never ')})" for c in never]
+    )
     rows = []
     for record in frame.to_dict("records"):
         x = record["x"]
-        cells = ([(_fmt(x) if not isinstance(x, str) else escape(x), "")] if key else [])
-        cells += [(escape(str(record["g"])), ""), (str(record["runs"]), "num"),
-                  (_percent(record["diverged"]), "num"), (_percent(record["raised"]), "num")]
+        cells = [(_fmt(x) if not isinstance(x, str) else escape(x), "")] if key else []
+        cells += [
+            (escape(str(record["g"])), ""),
+            (str(record["runs"]), "num"),
+            (_percent(record["diverged"]), "num"),
+            (_percent(record["raised"]), "num"),
+        ]
         cells += [(_percent(record[c]), "num") for c in never]
         rows.append(tuple(cells))
     return _table(headers, rows)
@@ -203,12 +246,18 @@ def _worst_table(out: Path, campaign: _Campaign, frame) -> str:
     rows = []
     for record in frame.to_dict("records"):
         error = record["error"]
-        rows.append(tuple([(str(record["run"]), "num")]
-                          + [(_fmt(record[k]) if not isinstance(record[k], str) else escape(record[k]), "")
-                             for k in keys]
-                          + [(_fmt(record["diverged_at"]), "num"), (_fmt(record[campaign.headline]), "num"),
-                             (escape(error) if isinstance(error, str) else "", "small"),
-                             (f"<code>{_command(out, int(record['run']))}</code>", "")]))
+        rows.append(
+            tuple(
+                [(str(record["run"]), "num")]
+                + [(_fmt(record[k]) if not isinstance(record[k], str) else escape(record[k]), "") for k in keys]
+                + [
+                    (_fmt(record["diverged_at"]), "num"),
+                    (_fmt(record[campaign.headline]), "num"),
+                    (escape(error) if isinstance(error, str) else "", "small"),
+                    (f"<code>{_command(out, int(record['run']))}</code>", ""),
+                ]
+            )
+        )
     return _table(headers, rows)
 
 
@@ -234,21 +283,36 @@ def write_report(out: str | Path) -> Path:
         campaign = _Campaign(out, con)
         plan, manifest = campaign.plan, campaign.manifest
         outcome = campaign.outcome()
-        body = [f"<h1>Campaign {escape(plan.spec.name)}</h1>",
-                f"<p>{escape(plan.spec.description)}</p>" if plan.spec.description else ""]
+        body = [
+            f"<h1>Campaign {escape(plan.spec.name)}</h1>",
+            f"<p>{escape(plan.spec.description)}</p>" if plan.spec.description else "",
+        ]
         done = outcome["runs"]
-        body.append(_table(
-            ["base", "runs", "done", "completed", "diverged", "raised", "seed", "replications", "campaign hash"],
-            [((escape(plan.base_label), ""), (f"{plan.n_runs:,}", "num"),
-              (f"{done:,}" + ("" if done == plan.n_runs else " (incomplete: continue with --resume)"), "num"),
-              (f"{outcome['completed']:,}", "num"), (f"{outcome['diverged']:,} ({_percent(outcome['diverged'] / done)})", "num"),
-              (f"{outcome['raised']:,}", "num"), (str(plan.spec.seed), "num"), (str(plan.spec.replications), "num"),
-              (f"<code>{plan.hash[:12]}</code>", ""))]))
+        body.append(
+            _table(
+                ["base", "runs", "done", "completed", "diverged", "raised", "seed", "replications", "campaign hash"],
+                [
+                    (
+                        (escape(plan.base_label), ""),
+                        (f"{plan.n_runs:,}", "num"),
+                        (f"{done:,}" + ("" if done == plan.n_runs else " (incomplete: continue with --resume)"), "num"),
+                        (f"{outcome['completed']:,}", "num"),
+                        (f"{outcome['diverged']:,} ({_percent(outcome['diverged'] / done)})", "num"),
+                        (f"{outcome['raised']:,}", "num"),
+                        (str(plan.spec.seed), "num"),
+                        (str(plan.spec.replications), "num"),
+                        (f"<code>{plan.hash[:12]}</code>", ""),
+                    )
+                ],
+            )
+        )
         body.append(_axes_table(plan))
-        body.append(f"<p class='small'>Headline metric (worst runs, heat maps): <code>{escape(campaign.headline)}"
-                    f"</code>. Bands and medians are over the runs that completed; non-finite values (a recovery "
-                    f"time that never came) are left out of them and counted in the rate tables. Versions: "
-                    f"{escape(', '.join(f'{k} {v}' for k, v in manifest['versions'].items()))}.</p>")
+        body.append(
+            f"<p class='small'>Headline metric (worst runs, heat maps): <code>{escape(campaign.headline)}"
+            f"</code>. Bands and medians are over the runs that completed; non-finite values (a recovery "
+            f"time that never came) are left out of them and counted in the rate tables. Versions: "
+            f"{escape(', '.join(f'{k} {v}' for k, v in manifest['versions'].items()))}.</p>"
+        )
 
         body.append("<h2>Divergence, errors and recovery</h2>")
         body.append(_rates_table(campaign.rates(None, None), None, campaign))
@@ -259,16 +323,25 @@ def write_report(out: str | Path) -> Path:
             body.append(_rates_table(frame, key, campaign))
 
         body.append("<h2>Metrics against each axis</h2>")
-        body.append("<p class='small'>Median (line), 25-75 % (dark band) and 10-90 % (light band) of the runs "
-                    "that completed, per controller.</p>")
+        body.append(
+            "<p class='small'>Median (line), 25-75 % (dark band) and 10-90 % (light band) of the runs "
+            "that completed, per controller.</p>"
+        )
         for j, (key, kind, order, log_x) in enumerate(axes):
             bands = _ordered(campaign.bands(key, kind), order)
             if bands.empty:
                 body.append(f"<p>{escape(key)}: no run completed.</p>")
                 continue
             path = figures / f"metrics-{j}.png"
-            plot_bands(bands, campaign.metrics, key, path, categorical=kind == "category", log_x=log_x,
-                       title=f"{plan.spec.name}: metrics against {key}")
+            plot_bands(
+                bands,
+                campaign.metrics,
+                key,
+                path,
+                categorical=kind == "category",
+                log_x=log_x,
+                title=f"{plan.spec.name}: metrics against {key}",
+            )
             body.append(f"<h3>{escape(key)}</h3>{_img(path, f'metrics against {key}')}")
         if not axes:
             body.append("<p>No axis besides the controller.</p>")
@@ -280,20 +353,32 @@ def write_report(out: str | Path) -> Path:
         body.append("<p class='small'>Each reruns alone, to the same metrics, with the command beside it.</p>")
         h = _q(campaign.headline)
         for title, condition, order, per_group in (
-                ("Runs that raised", "error IS NOT NULL", "run", None),
-                ("Runs that diverged (earliest first)", "diverged_at IS NOT NULL", "diverged_at, run", None),
-                (f"Completed runs with the largest {campaign.headline}", f"bounded AND {h} IS NOT NULL",
-                 f"{h} DESC, run", WORST_PER_GROUP)):
+            ("Runs that raised", "error IS NOT NULL", "run", None),
+            ("Runs that diverged (earliest first)", "diverged_at IS NOT NULL", "diverged_at, run", None),
+            (
+                f"Completed runs with the largest {campaign.headline}",
+                f"bounded AND {h} IS NOT NULL",
+                f"{h} DESC, run",
+                WORST_PER_GROUP,
+            ),
+        ):
             frame, total = campaign.worst(condition, order, per_group)
             if not total:
                 body.append(f"<h3>{escape(title)}: none</h3>")
                 continue
-            shown = (f" (the {per_group} worst per controller)" if per_group else
-                     f" (the first {WORST} shown)" if total > WORST else "")
+            shown = (
+                f" (the {per_group} worst per controller)"
+                if per_group
+                else f" (the first {WORST} shown)"
+                if total > WORST
+                else ""
+            )
             body.append(f"<h3>{escape(title)}: {total:,}{shown}</h3>")
             body.append(_worst_table(out, campaign, frame))
-    html = (f"<!doctype html>\n<html lang='en'><head><meta charset='utf-8'><title>fuzzyftc campaign "
-            f"{escape(plan.spec.name)}</title><style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n")
+    html = (
+        f"<!doctype html>\n<html lang='en'><head><meta charset='utf-8'><title>fuzzyftc campaign "
+        f"{escape(plan.spec.name)}</title><style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n"
+    )
     path = out / "report.html"
     path.write_text(html, "utf-8")
     return path
@@ -305,7 +390,7 @@ def _heat_maps(campaign: _Campaign, figures: Path, plot_heat_maps) -> str:
     others = [(k, v) for k, v in grid if k != campaign.group]
     group_axis = next(((k, v) for k, v in grid if k == campaign.group), None)
     if len(others) >= 2:
-        pairs = [(a, b, True) for j, a in enumerate(others) for b in others[j + 1:]][:MAX_HEAT_MAP_PAIRS]
+        pairs = [(a, b, True) for j, a in enumerate(others) for b in others[j + 1 :]][:MAX_HEAT_MAP_PAIRS]
     elif len(others) == 1 and group_axis is not None:
         pairs = [(others[0], group_axis, False)]
     else:
@@ -320,9 +405,16 @@ def _heat_maps(campaign: _Campaign, figures: Path, plot_heat_maps) -> str:
             diverged = [[_value(cells.get((r, c), (None, None))[1]) for c in cols] for r in rows]
             caption = "" if group is None else f" ({group})"
             path = figures / f"heat-{n}-{g}.png"
-            plot_heat_maps([(f"median {campaign.headline}{caption}", rows, cols, median, "{:.3g}", "viridis", None),
-                            (f"divergence rate{caption}", rows, cols, diverged, "{:.0%}", "Reds", (0.0, 1.0))],
-                           row_key, col_key, path, title=f"{plan.spec.name}: {row_key} x {col_key}{caption}")
+            plot_heat_maps(
+                [
+                    (f"median {campaign.headline}{caption}", rows, cols, median, "{:.3g}", "viridis", None),
+                    (f"divergence rate{caption}", rows, cols, diverged, "{:.0%}", "Reds", (0.0, 1.0)),
+                ],
+                row_key,
+                col_key,
+                path,
+                title=f"{plan.spec.name}: {row_key} x {col_key}{caption}",
+            )
             html.append(_img(path, f"heat map {row_key} x {col_key}{caption}"))
     return "".join(html)
 

@@ -18,10 +18,11 @@ from __future__ import annotations
 import logging
 import os
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 from .spec import CampaignError
 from .storage import ResultStore
@@ -52,7 +53,7 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def simulate_chunk(plan: "CampaignPlan", chunk: int) -> "pa.Table":
+def simulate_chunk(plan: CampaignPlan, chunk: int) -> pa.Table:
     """Chunk ``chunk``'s rows (the Dask task). A run whose scenario is invalid or whose simulation
     raises is a row with its error text; a diverged run is a row with its ``diverged_at``."""
     from ..scenarios import ScenarioError
@@ -110,8 +111,12 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
             yield client
         return
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR,
-                      dashboard_address=":8787") as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR, dashboard_address=":8787"
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         yield client
 
 
@@ -121,9 +126,16 @@ def _in_flight(threads: int) -> int:
     return 2 * max(1, threads) + 2
 
 
-def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
-                 resume: bool = False, on_start: Callable[[CampaignProgress], None] | None = None,
-                 on_chunk: Callable[[CampaignProgress, int], None] | None = None) -> CampaignProgress:
+def run_campaign(
+    plan: CampaignPlan,
+    out: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    on_start: Callable[[CampaignProgress], None] | None = None,
+    on_chunk: Callable[[CampaignProgress, int], None] | None = None,
+) -> CampaignProgress:
     """Run the chunks of ``plan`` that ``out`` does not hold yet.
 
     Parameters
@@ -153,8 +165,11 @@ def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None
     store = ResultStore(out)
     done = store.open(plan, resume)
     todo = [c for c in range(plan.n_chunks) if c not in done]
-    progress = CampaignProgress(total_runs=plan.n_runs, skipped_runs=sum(len(plan.chunk_runs(c)) for c in done),
-                                versions_changed=store.versions_changed)
+    progress = CampaignProgress(
+        total_runs=plan.n_runs,
+        skipped_runs=sum(len(plan.chunk_runs(c)) for c in done),
+        versions_changed=store.versions_changed,
+    )
     if not todo:
         if on_start:
             on_start(progress)
@@ -174,8 +189,9 @@ def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None
             if time.perf_counter() - looked > IN_FLIGHT_REFRESH:  # workers may have joined or left
                 in_flight, looked = _in_flight(sum(client.nthreads().values())), time.perf_counter()
             for chunk in pending:
-                future = client.submit(simulate_chunk, plan, chunk, key=f"fuzzyftc-{plan.hash[:16]}-chunk-{chunk}",
-                                       pure=True)
+                future = client.submit(
+                    simulate_chunk, plan, chunk, key=f"fuzzyftc-{plan.hash[:16]}-chunk-{chunk}", pure=True
+                )
                 chunk_of[future.key] = chunk
                 tasks.add(future)
                 if tasks.count() >= in_flight:
@@ -188,9 +204,11 @@ def run_campaign(plan: "CampaignPlan", out: str | Path, *, scheduler: str | None
             try:
                 table = future.result()
             except Exception as exc:
-                raise CampaignFailed(f"chunk {chunk} (runs {plan.chunk_runs(chunk).start} to "
-                                    f"{plan.chunk_runs(chunk).stop - 1}) failed: {_error_text(exc)}; the "
-                                    f"{len(store.done)} chunks done are stored, continue with --resume") from None
+                raise CampaignFailed(
+                    f"chunk {chunk} (runs {plan.chunk_runs(chunk).start} to "
+                    f"{plan.chunk_runs(chunk).stop - 1}) failed: {_error_text(exc)}; the "
+                    f"{len(store.done)} chunks done are stored, continue with --resume"
+                ) from None
             future.release()
             store.write_part(chunk, table)
             progress.done_runs += table.num_rows

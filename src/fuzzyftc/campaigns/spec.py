@@ -98,8 +98,9 @@ class GridAxis(_Table):
             if self.num < 1:
                 raise ValueError(f"{self.key}: num = {self.num}: must be >= 1")
             if self.scale == "log" and not (self.start > 0 and self.stop > 0):
-                raise ValueError(f"{self.key}: scale = 'log' needs start > 0 and stop > 0, "
-                                 f"got {self.start} and {self.stop}")
+                raise ValueError(
+                    f"{self.key}: scale = 'log' needs start > 0 and stop > 0, got {self.start} and {self.stop}"
+                )
         if self.labels is not None and len(self.labels) != len(self.points()):
             raise ValueError(f"{self.key}: {len(self.labels)} labels for {len(self.points())} values")
         return self
@@ -154,8 +155,10 @@ class RandomAxis(_Table):
         allowed, required = self._FIELDS[self.distribution]
         for name in ("low", "high", "mean", "std", "values", "weights"):
             if getattr(self, name) is not None and name not in allowed:
-                raise ValueError(f"{self.key}: '{name}' is not a parameter of a {self.distribution} draw "
-                                 f"(its parameters: {', '.join(sorted(allowed))})")
+                raise ValueError(
+                    f"{self.key}: '{name}' is not a parameter of a {self.distribution} draw "
+                    f"(its parameters: {', '.join(sorted(allowed))})"
+                )
         for name in sorted(required):
             if getattr(self, name) is None:
                 raise ValueError(f"{self.key}: a {self.distribution} draw needs '{name}'")
@@ -206,8 +209,9 @@ class RandomAxis(_Table):
         if self.distribution == "normal":
             mean, std = self.mean_std()
             value = float(rng.normal(mean, std))
-            return min(max(value, -math.inf if self.low is None else self.low),
-                       math.inf if self.high is None else self.high)
+            return min(
+                max(value, -math.inf if self.low is None else self.low), math.inf if self.high is None else self.high
+            )
         values = self.choices()
         p = None if self.weights is None else np.asarray(self.weights) / sum(self.weights)
         value = values[int(rng.choice(len(values), p=p))]
@@ -220,8 +224,9 @@ class RandomAxis(_Table):
             return self.choices()[0]
         if self.distribution == "normal":
             mean, _ = self.mean_std()
-            return min(max(mean, -math.inf if self.low is None else self.low),
-                       math.inf if self.high is None else self.high)
+            return min(
+                max(mean, -math.inf if self.low is None else self.low), math.inf if self.high is None else self.high
+            )
         low, high = self.bounds()
         if self.distribution == "loguniform":
             return math.sqrt(low * high)
@@ -240,17 +245,25 @@ class CampaignSection(_Table):
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
     grid: list[GridAxis] = Field(default_factory=list, description="grid axes (their cross product)")
     random: list[RandomAxis] = Field(default_factory=list, description="axes drawn per run")
-    metric: str | None = Field(None, description="the metric that ranks the worst runs and fills the heat maps; "
-                                                 "default: the first output's rmse_after_fault (rmse without faults)")
+    metric: str | None = Field(
+        None,
+        description="the metric that ranks the worst runs and fills the heat maps; "
+        "default: the first output's rmse_after_fault (rmse without faults)",
+    )
 
     @model_validator(mode="after")
     def _distinct_keys(self):
         seen = {}
-        for where, key in ([("grid", a.key) for a in self.grid] + [("random", a.key) for a in self.random]
-                           + [("set", k) for k in self.set]):
+        for where, key in (
+            [("grid", a.key) for a in self.grid]
+            + [("random", a.key) for a in self.random]
+            + [("set", k) for k in self.set]
+        ):
             if key == "seed":
-                raise ValueError(f"campaign.{where}: key 'seed' is not allowed: every run's seed is derived "
-                                 "from campaign.seed and the run's index")
+                raise ValueError(
+                    f"campaign.{where}: key 'seed' is not allowed: every run's seed is derived "
+                    "from campaign.seed and the run's index"
+                )
             if key in seen:
                 raise ValueError(f"key {key!r} is given twice (in campaign.{seen[key]} and campaign.{where})")
             seen[key] = where
@@ -282,8 +295,10 @@ def _format_error(label: str, exc: ValidationError) -> str:
 
 def _model_at(loc: tuple) -> type[BaseModel] | None:
     children: dict[tuple[type[BaseModel], str], type[BaseModel]] = {
-        (CampaignFile, "campaign"): CampaignSection, (CampaignSection, "grid"): GridAxis,
-        (CampaignSection, "random"): RandomAxis}
+        (CampaignFile, "campaign"): CampaignSection,
+        (CampaignSection, "grid"): GridAxis,
+        (CampaignSection, "random"): RandomAxis,
+    }
     model: type[BaseModel] = CampaignFile
     for part in loc:
         if isinstance(part, int):

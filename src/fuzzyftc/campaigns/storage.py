@@ -26,7 +26,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-
 from .spec import CampaignError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -111,13 +110,15 @@ class ResultStore:
             return {}
         return {int(m.group(1)): p for p in self.results.iterdir() if (m := PART.match(p.name))}
 
-    def open(self, plan: "CampaignPlan", resume: bool) -> set[int]:
+    def open(self, plan: CampaignPlan, resume: bool) -> set[int]:
         """Create the folder, or check that it holds this campaign (``resume``); returns the chunks
         already done. Raises :class:`CampaignError` for a folder of another campaign."""
         if self.manifest_path.exists():
             if not resume:
-                raise CampaignError(f"{self.out} already holds a campaign ({MANIFEST}); continue it with --resume "
-                                    f"or choose another --out")
+                raise CampaignError(
+                    f"{self.out} already holds a campaign ({MANIFEST}); continue it with --resume "
+                    f"or choose another --out"
+                )
             self.manifest = read_manifest(self.out)
             if self.manifest["campaign_hash"] != plan.hash:
                 changed = _diff(self.manifest["identity"], plan.identity())
@@ -125,32 +126,41 @@ class ResultStore:
                     f"{self.out} holds another campaign: its hash is {self.manifest['campaign_hash'][:12]}, this "
                     f"file's is {plan.hash[:12]} (changed: {', '.join(changed[:6])}"
                     f"{', ...' if len(changed) > 6 else ''}); refusing to mix their results. Run the changed "
-                    f"campaign with another --out")
+                    f"campaign with another --out"
+                )
             for stale in self.results.glob(".*.tmp"):  # a part being written when the campaign stopped
                 stale.unlink()
             self.done = set(self.parts())
         else:
             if self.parts():
-                raise CampaignError(f"{self.results} holds parts but {self.out} has no {MANIFEST}; "
-                                    "choose another --out")
+                raise CampaignError(
+                    f"{self.results} holds parts but {self.out} has no {MANIFEST}; choose another --out"
+                )
             self.results.mkdir(parents=True, exist_ok=True)
             self.manifest = {
-                "format": FORMAT, "campaign_hash": plan.hash, "name": plan.spec.name, "base_label": plan.base_label,
-                "runs": plan.n_runs, "chunk": plan.spec.chunk, "chunks": plan.n_chunks,
-                "axes": plan.axis_keys, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "format": FORMAT,
+                "campaign_hash": plan.hash,
+                "name": plan.spec.name,
+                "base_label": plan.base_label,
+                "runs": plan.n_runs,
+                "chunk": plan.spec.chunk,
+                "chunks": plan.n_chunks,
+                "axes": plan.axis_keys,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "identity": plan.identity(),
             }
         versions = package_versions()
         earlier = self.manifest.get("versions")
-        self.versions_changed = {k: (earlier.get(k), v) for k, v in versions.items()
-                                 if earlier.get(k) != v} if earlier else {}
+        self.versions_changed = (
+            {k: (earlier.get(k), v) for k, v in versions.items() if earlier.get(k) != v} if earlier else {}
+        )
         if self.versions_changed:  # recorded, not refused: the parts say which versions wrote them
             self.manifest.setdefault("earlier_versions", []).append(earlier)
         self.manifest["versions"] = versions
         self._write_manifest()
         return set(self.done)
 
-    def write_part(self, chunk: int, table: "pa.Table") -> None:
+    def write_part(self, chunk: int, table: pa.Table) -> None:
         """Write chunk ``chunk``'s rows atomically and record it in the manifest."""
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -182,8 +192,9 @@ def read_manifest(out: str | Path) -> dict:
     return manifest
 
 
-def chunk_table(plan: "CampaignPlan", points: list["RunPoint"], summaries: dict[int, Any],
-                errors: dict[int, str]) -> "pa.Table":
+def chunk_table(
+    plan: CampaignPlan, points: list[RunPoint], summaries: dict[int, Any], errors: dict[int, str]
+) -> pa.Table:
     """The rows of a chunk: ``summaries`` maps a run to its :class:`~fuzzyftc.RunSummary`,
     ``errors`` a run that raised to the error's text (its metrics are null)."""
     import pyarrow as pa
@@ -196,18 +207,21 @@ def chunk_table(plan: "CampaignPlan", points: list["RunPoint"], summaries: dict[
     position = {run: j for j, run in enumerate(simulated)}
     # one row per run, in order; a null position (a run that raised) takes a row of nulls
     metrics = pa.Table.from_pandas(metrics, preserve_index=False).take(
-        pa.array([position.get(r) for r in runs], pa.int64()))
+        pa.array([position.get(r) for r in runs], pa.int64())
+    )
     kinds = plan.axis_kinds()
-    columns = {"run": pa.array(runs, pa.int64()), "replication": pa.array([p.replication for p in points], pa.int64()),
-               "seed": pa.array([p.seed for p in points], pa.int64())}
+    columns = {
+        "run": pa.array(runs, pa.int64()),
+        "replication": pa.array([p.replication for p in points], pa.int64()),
+        "seed": pa.array([p.seed for p in points], pa.int64()),
+    }
     for key, values in zip(plan.axis_keys, zip(*[plan.columns(p).values() for p in points])):
         columns[key] = pa.array(list(values), _axis_type(kinds[key]))
     status = {"outcome": pa.string(), "bounded": pa.bool_(), "diverged_at": pa.float64()}
     for name, kind in status.items():
-        columns[name] = (metrics.column(name).cast(kind) if name in metrics.column_names
-                         else pa.nulls(len(runs), kind))
+        columns[name] = metrics.column(name).cast(kind) if name in metrics.column_names else pa.nulls(len(runs), kind)
     # a run that raised, or whose plant failed inside the loop (outcome plant_error), says why
-    failures = (metrics.column("failure").to_pylist() if "failure" in metrics.column_names else [None] * len(runs))
+    failures = metrics.column("failure").to_pylist() if "failure" in metrics.column_names else [None] * len(runs)
     columns["error"] = pa.array([errors.get(r) or failure for r, failure in zip(runs, failures)], pa.string())
     for name in metrics.column_names:
         if name not in status and name != "failure":
@@ -222,7 +236,7 @@ def _axis_type(kind: str):
     return {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64()}.get(kind, pa.string())
 
 
-def load_results(out: str | Path) -> "pd.DataFrame":
+def load_results(out: str | Path) -> pd.DataFrame:
     """Every row of a campaign's results, ordered by run: ``run``, ``replication``, ``seed``, the
     axes, ``bounded``, ``diverged_at``, ``error``, then the metrics by name.
 

@@ -5,8 +5,15 @@ is :mod:`fuzzyftc.controllers.base`.
 """
 
 from .adaptive_fuzzy import AdaptiveFuzzy
-from .base import (DEFAULT_KIND, Controller, ControllerConfig, StateBlock, controller_kinds, get_controller,
-                   register_controller)
+from .base import (
+    DEFAULT_KIND,
+    Controller,
+    ControllerConfig,
+    StateBlock,
+    controller_kinds,
+    get_controller,
+    register_controller,
+)
 from .computed_torque import ComputedTorque
 from .daffttc import Daffttc
 from .error_dynamics import companion_matrix, lyapunov_matrix, sliding_variable
@@ -22,6 +29,17 @@ register_controller(ComputedTorque())
 
 ROBUST_TERMS = SWITCHING  # the robust term's switching functions (eq. 15 and its smooth forms)
 
-__all__ = ["DEFAULT_KIND", "ROBUST_TERMS", "SWITCHING", "Controller", "ControllerConfig", "StateBlock",
-           "companion_matrix", "controller_kinds", "get_controller", "lyapunov_matrix", "register_controller",
-           "sliding_variable"]
+__all__ = [
+    "DEFAULT_KIND",
+    "ROBUST_TERMS",
+    "SWITCHING",
+    "Controller",
+    "ControllerConfig",
+    "StateBlock",
+    "companion_matrix",
+    "controller_kinds",
+    "get_controller",
+    "lyapunov_matrix",
+    "register_controller",
+    "sliding_variable",
+]

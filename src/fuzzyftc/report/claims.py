@@ -10,8 +10,8 @@ paper's panels G-H; the applied, faulty ``u^f`` is reported beside it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -51,6 +51,7 @@ def _deviation(claimed):
         tf = result.scenario.metrics.fault_time
         value = _error_peak(result, tf, tf + 3.0)
         return value, value <= ABOUT * claimed, "max |e_i| over [T_f, T_f + 3 s], worst output"
+
     return evaluate
 
 
@@ -58,6 +59,7 @@ def _velocity_deviation(claimed):
     def evaluate(result):
         value = _worst(_velocity_peaks(result))
         return value, value <= ABOUT * claimed, "max |y_di' - x_i2| over [T_f, T_f + 3 s], worst output"
+
     return evaluate
 
 
@@ -65,8 +67,12 @@ def _velocity_change(claimed_per_joint):
     def evaluate(result):
         values = _velocity_peaks(result)
         holds = all(c / ABOUT <= v <= ABOUT * c for v, c in zip(values, claimed_per_joint))
-        return _worst(values), holds, "max |y_di' - x_i2| over [T_f, T_f + 3 s] per joint: " + ", ".join(
-            f"{v:.3g}" for v in values)
+        return (
+            _worst(values),
+            holds,
+            "max |y_di' - x_i2| over [T_f, T_f + 3 s] per joint: " + ", ".join(f"{v:.3g}" for v in values),
+        )
+
     return evaluate
 
 
@@ -75,6 +81,7 @@ def _recovery(claimed):
         m = result.metrics()
         value = max(v["recovery_time"] for v in m["outputs"].values())
         return value, value <= ABOUT * claimed, f"recovery_time into |e| < {m['band']} rad, worst output"
+
     return evaluate
 
 
@@ -110,7 +117,7 @@ def inverse_dynamics_command(result) -> np.ndarray | None:
     plant = result.plant
     faults = _actuator_faults(result.scenario, plant)
     input_names = set(plant.input_names)
-    uses_input = lambda p: p is not None and any(n in input_names or n.startswith("u[") for n in p.uses)  # noqa: E731
+    uses_input = lambda p: p is not None and any(n in input_names or n.startswith("u[") for n in p.uses)
     if any(f.stuck or uses_input(f.rho) or uses_input(f.ubar) for f in faults):
         return None
     params = plant.pack_params(result.scenario.plant.params)
@@ -150,24 +157,33 @@ def _torque_within(limit, start=None, end=math.inf):
         ideal = ideal_command(result)
         if ideal is not None:
             need = _worst([peak(ideal[mask, i]) for i in range(result.plant.q)])
-            detail += (f"; exact tracking of y_d needs |u| up to {need:.3g} N·m over this window "
-                       "(inverse dynamics of eq. (38) through the faults, no disturbance)")
+            detail += (
+                f"; exact tracking of y_d needs |u| up to {need:.3g} N·m over this window "
+                "(inverse dynamics of eq. (38) through the faults, no disturbance)"
+            )
         return value, value <= limit, detail
+
     return evaluate
 
 
 def _bounded(result):
     m = result.metrics()
-    return bool(m["bounded"]), m["bounded"], (
-        "no divergence" if m["bounded"] else f"diverged at t = {m['diverged_at']:g} s")
+    return (
+        bool(m["bounded"]),
+        m["bounded"],
+        ("no divergence" if m["bounded"] else f"diverged at t = {m['diverged_at']:g} s"),
+    )
 
 
 def _converges(result):
     band = result.scenario.metrics.band
     mask = result.t >= 0.75 * result.scenario.sim.T
     value = _worst([peak(result.error[mask, i]) for i in range(result.plant.q)])
-    return value, bool(result.metrics()["bounded"] and value <= band), (
-        f"max |e_i| over the last quarter of the run, worst output (criterion: below the {band} rad band)")
+    return (
+        value,
+        bool(result.metrics()["bounded"] and value <= band),
+        (f"max |e_i| over the last quarter of the run, worst output (criterion: below the {band} rad band)"),
+    )
 
 
 def _small_errors(result):
@@ -182,41 +198,93 @@ SMOOTH_LIMIT = 10.0  # N·m/s; a 3 N·m sinusoid at 1 rad/s has a total variatio
 
 def _smooth(result):
     value = _worst([v["chattering"] for v in result.metrics()["inputs"].values()])
-    return value, value <= SMOOTH_LIMIT, (
-        f"chattering = sum |u_(k+1) - u_k| / T, worst input (criterion: <= {SMOOTH_LIMIT:g} N·m/s)")
+    return (
+        value,
+        value <= SMOOTH_LIMIT,
+        (f"chattering = sum |u_(k+1) - u_k| / T, worst input (criterion: <= {SMOOTH_LIMIT:g} N·m/s)"),
+    )
 
 
 def _common(case):
     return [
         Claim(case, "all signals in the closed loop remain bounded", "bounded", "no divergence", _bounded),
-        Claim(case, "tracking errors converge to zero", "max |e| in the last quarter",
-              "<= 0.05 rad", _converges),
+        Claim(case, "tracking errors converge to zero", "max |e| in the last quarter", "<= 0.05 rad", _converges),
     ]
 
 
 CLAIMS = [
-    Claim("paper-case1", "good tracking performances with small tracking errors", "max |e| for t >= 5 s",
-          "<= 0.05 rad", _small_errors),
-    Claim("paper-case1", "the applied control signal is smooth and bounded", "chattering of u",
-          f"<= {SMOOTH_LIMIT:g} N·m/s", _smooth),
+    Claim(
+        "paper-case1",
+        "good tracking performances with small tracking errors",
+        "max |e| for t >= 5 s",
+        "<= 0.05 rad",
+        _small_errors,
+    ),
+    Claim(
+        "paper-case1",
+        "the applied control signal is smooth and bounded",
+        "chattering of u",
+        f"<= {SMOOTH_LIMIT:g} N·m/s",
+        _smooth,
+    ),
     *_common("paper-case1"),
-    Claim("paper-case2", "angle signals deviate from the desired trajectories by 0.1 rad", "peak |e| after T_f",
-          f"<= {ABOUT * 0.1:g} rad", _deviation(0.1)),
-    Claim("paper-case2", "after almost 1 s the controller compensates the faults", "recovery time",
-          f"<= {ABOUT * 1.0:g} s", _recovery(1.0)),
-    Claim("paper-case2", "angular velocities deviate almost 0.1 rad/s", "peak velocity error after T_f",
-          f"<= {ABOUT * 0.1:g} rad/s", _velocity_deviation(0.1)),
-    Claim("paper-case2", "the applied effort during the faulty stage is limited to 3 N·m", "max |u| for t >= T_f",
-          "<= 3 N·m", _torque_within(3.0)),
+    Claim(
+        "paper-case2",
+        "angle signals deviate from the desired trajectories by 0.1 rad",
+        "peak |e| after T_f",
+        f"<= {ABOUT * 0.1:g} rad",
+        _deviation(0.1),
+    ),
+    Claim(
+        "paper-case2",
+        "after almost 1 s the controller compensates the faults",
+        "recovery time",
+        f"<= {ABOUT * 1.0:g} s",
+        _recovery(1.0),
+    ),
+    Claim(
+        "paper-case2",
+        "angular velocities deviate almost 0.1 rad/s",
+        "peak velocity error after T_f",
+        f"<= {ABOUT * 0.1:g} rad/s",
+        _velocity_deviation(0.1),
+    ),
+    Claim(
+        "paper-case2",
+        "the applied effort during the faulty stage is limited to 3 N·m",
+        "max |u| for t >= T_f",
+        "<= 3 N·m",
+        _torque_within(3.0),
+    ),
     *_common("paper-case2"),
-    Claim("paper-case3", "angle signals deviate from the desired trajectories by 0.5 rad", "peak |e| after T_f",
-          f"<= {ABOUT * 0.5:g} rad", _deviation(0.5)),
-    Claim("paper-case3", "after almost 4 s the controller compensates the faults", "recovery time",
-          f"<= {ABOUT * 4.0:g} s", _recovery(4.0)),
-    Claim("paper-case3", "at the fault the angular velocities change by 4 rad/s and 5 rad/s",
-          "peak velocity error per joint", f"within a factor {ABOUT:g} of 4 and 5 rad/s", _velocity_change((4.0, 5.0))),
-    Claim("paper-case3", "the applied effort during [5 s, 12 s] is limited to 5 N·m", "max |u| over [5, 12] s",
-          "<= 5 N·m", _torque_within(5.0, 5.0, 12.0)),
+    Claim(
+        "paper-case3",
+        "angle signals deviate from the desired trajectories by 0.5 rad",
+        "peak |e| after T_f",
+        f"<= {ABOUT * 0.5:g} rad",
+        _deviation(0.5),
+    ),
+    Claim(
+        "paper-case3",
+        "after almost 4 s the controller compensates the faults",
+        "recovery time",
+        f"<= {ABOUT * 4.0:g} s",
+        _recovery(4.0),
+    ),
+    Claim(
+        "paper-case3",
+        "at the fault the angular velocities change by 4 rad/s and 5 rad/s",
+        "peak velocity error per joint",
+        f"within a factor {ABOUT:g} of 4 and 5 rad/s",
+        _velocity_change((4.0, 5.0)),
+    ),
+    Claim(
+        "paper-case3",
+        "the applied effort during [5 s, 12 s] is limited to 5 N·m",
+        "max |u| over [5, 12] s",
+        "<= 5 N·m",
+        _torque_within(5.0, 5.0, 12.0),
+    ),
     *_common("paper-case3"),
 ]
 
@@ -228,6 +296,15 @@ def evaluate_claims(results: dict) -> list[dict]:
         if claim.case not in results:
             continue
         value, holds, detail = claim.evaluate(results[claim.case])
-        rows.append({"case": claim.case, "claim": claim.text, "measure": claim.measure,
-                     "criterion": claim.criterion, "measured": value, "holds": bool(holds), "detail": detail})
+        rows.append(
+            {
+                "case": claim.case,
+                "claim": claim.text,
+                "measure": claim.measure,
+                "criterion": claim.criterion,
+                "measured": value,
+                "holds": bool(holds),
+                "detail": detail,
+            }
+        )
     return rows

@@ -67,25 +67,31 @@ def _reproduce_into(out: Path, console: Console, sweep: bool) -> Path:
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=False) as progress:
         task = progress.add_task("paper cases", total=len(cases))
-        advance = lambda n: progress.advance(task, n)  # noqa: E731
+        advance = lambda n: progress.advance(task, n)
         results = dict(zip(cases, simulate_batch(list(cases.values()), progress=advance)))
         progress.update(task, description="writing the paper cases")
         for name, result in results.items():
             write_run(result, out / name)
-        task = progress.add_task("robust-term variants and register alternatives",
-                                 total=len(variants) + len(alternatives))
-        advance = lambda n: progress.advance(task, n)  # noqa: E731
-        extra = simulate_batch([v[2] for v in variants] + [a[2] for a in alternatives], keep="metrics",
-                               progress=advance)
+        task = progress.add_task(
+            "robust-term variants and register alternatives", total=len(variants) + len(alternatives)
+        )
+        advance = lambda n: progress.advance(task, n)
+        extra = simulate_batch(
+            [v[2] for v in variants] + [a[2] for a in alternatives], keep="metrics", progress=advance
+        )
         sweep_result = None
         if sweep:
             task = progress.add_task("K, Q sensitivity study (A2)", total=n_sweep)
             sweep_result = gain_sweep(progress=lambda n: progress.advance(task, n))
 
-    variant_rows = [{"case": case, "robust_term": label, **_summary(r)}
-                    for (case, label, _), r in zip(variants, extra[: len(variants)])]
-    alternative_rows = [{"id": amb_id, "label": alt.label, "case": alt.case, **_summary(r)}
-                        for (amb_id, alt, _), r in zip(alternatives, extra[len(variants):])]
+    variant_rows = [
+        {"case": case, "robust_term": label, **_summary(r)}
+        for (case, label, _), r in zip(variants, extra[: len(variants)])
+    ]
+    alternative_rows = [
+        {"id": amb_id, "label": alt.label, "case": alt.case, **_summary(r)}
+        for (amb_id, alt, _), r in zip(alternatives, extra[len(variants) :])
+    ]
     claims = evaluate_claims(results)
     ideal = {}
     for name, result in results.items():
@@ -95,9 +101,15 @@ def _reproduce_into(out: Path, console: Console, sweep: bool) -> Path:
     sweep_dict = None
     if sweep_result is not None:
         sweep_dict = sweep_result.to_dict()
-        plot_sensitivity(sweep_result.poles, sweep_result.q_scales, sweep_result.objective,
-                         out / "kq_sensitivity.png", "pole p (K = [p², 2p])", "Q = q I",
-                         "mean tracking RMSE over the three paper cases [rad]")
+        plot_sensitivity(
+            sweep_result.poles,
+            sweep_result.q_scales,
+            sweep_result.objective,
+            out / "kq_sensitivity.png",
+            "pole p (K = [p², 2p])",
+            "Q = q I",
+            "mean tracking RMSE over the three paper cases [rad]",
+        )
     summary = {
         "cases": {name: r.metrics() for name, r in results.items()},
         "claims": claims,
@@ -120,6 +132,12 @@ def _environment() -> dict:
 
     from .. import __version__
 
-    return {"fuzzyftc": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
-            "scipy": scipy.__version__, "numba": numba.__version__, "machine": platform.machine(),
-            "system": platform.system()}
+    return {
+        "fuzzyftc": __version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba.__version__,
+        "machine": platform.machine(),
+        "system": platform.system(),
+    }

@@ -15,10 +15,22 @@ The modules: :mod:`.spec` (the study file), :mod:`.run` (tuning and testing), :m
 :mod:`.claims` (the paper's-claims study), :mod:`.command` (``fuzzyftc study``).
 """
 
-from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
 from .report import write_study
+from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
 from .spec import StudySection, read_study_file
 from .stats import bootstrap_mean, paired_ratio, ranking, verdict
 
-__all__ = ["StudyPlan", "StudyResult", "StudySection", "bootstrap_mean", "paired_ratio", "plan_study",
-           "ranking", "read_study_file", "run_study", "scenario_identity", "verdict", "write_study"]
+__all__ = [
+    "StudyPlan",
+    "StudyResult",
+    "StudySection",
+    "bootstrap_mean",
+    "paired_ratio",
+    "plan_study",
+    "ranking",
+    "read_study_file",
+    "run_study",
+    "scenario_identity",
+    "verdict",
+    "write_study",
+]

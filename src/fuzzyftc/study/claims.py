@@ -74,8 +74,14 @@ def score_claims(rows) -> tuple[list[float], dict]:
     failed = len(CHECKS) - sum(met.values())
     attrs: dict[str, bool | float] = {name: met[name] for name in CHECKS}
     attrs.update({f"{name}_value": float(first_value(rows, f"{name}_value")) for name in CHECKS})
-    attrs.update({"checks_met": len(CHECKS) - failed, "rmse": r, "runs": int(len(rows)),
-                  "failed_runs": int((rows["outcome"] != "completed").sum())})
+    attrs.update(
+        {
+            "checks_met": len(CHECKS) - failed,
+            "rmse": r,
+            "runs": int(len(rows)),
+            "failed_runs": int((rows["outcome"] != "completed").sum()),
+        }
+    )
     return [failed + tracking], attrs
 
 
@@ -143,8 +149,10 @@ class ClaimsPlan:
         return self.spec.chunk
 
     def describe(self) -> str:
-        return (f"claims study {self.spec.name}: DAFFTTC, {len(self.problem.parameters)} parameters, {self.trials} "
-                f"trials x 3 paper cases, against the {len(CHECKS)} checks of fuzzyftc reproduce")
+        return (
+            f"claims study {self.spec.name}: DAFFTTC, {len(self.problem.parameters)} parameters, {self.trials} "
+            f"trials x 3 paper cases, against the {len(CHECKS)} checks of fuzzyftc reproduce"
+        )
 
     def execute(self, storage: str, evaluator, *, resume: bool = False, on_controller=None, on_batch=None):
         from ..tuning.tuner import run_tuning
@@ -157,9 +165,11 @@ class ClaimsPlan:
         return write_claims(self, study, out, wall_seconds)
 
     def closing(self, summary: dict) -> list[str]:
-        return [f"best gains meet {summary['best_met']} of {len(CHECKS)} checks "
-                f"({', '.join(summary['best_checks'])}); met by some trial: {len(summary['met_by_any'])}; "
-                f"met by none: {', '.join(summary['met_by_none']) or 'none'}"]
+        return [
+            f"best gains meet {summary['best_met']} of {len(CHECKS)} checks "
+            f"({', '.join(summary['best_checks'])}); met by some trial: {len(summary['met_by_any'])}; "
+            f"met by none: {', '.join(summary['met_by_none']) or 'none'}"
+        ]
 
 
 def plan_claims(spec: ClaimsSection, folder: Path, label: str) -> ClaimsPlan:
@@ -173,11 +183,24 @@ def plan_claims(spec: ClaimsSection, folder: Path, label: str) -> ClaimsPlan:
             raise TuningError(str(exc)) from None
         raw["name"] = case  # the checks are chosen by the case's name
         runs.append(raw)
-    options = TuneOptions(sampler=spec.sampler, batch=spec.batch, population=spec.population, seed=spec.seed,
-                          chunk=spec.chunk, objectives=[Objective(name="failed checks + r/(1+r)", metric="rmse")])
-    problem = TuningProblem(name=spec.name, base=runs[2], runs=runs, parameters=list(spec.parameters),
-                            options=options, measure=measure_claims, score=score_claims,
-                            identity_extra={"score": "failed checks + r/(1+r)"})
+    options = TuneOptions(
+        sampler=spec.sampler,
+        batch=spec.batch,
+        population=spec.population,
+        seed=spec.seed,
+        chunk=spec.chunk,
+        objectives=[Objective(name="failed checks + r/(1+r)", metric="rmse")],
+    )
+    problem = TuningProblem(
+        name=spec.name,
+        base=runs[2],
+        runs=runs,
+        parameters=list(spec.parameters),
+        options=options,
+        measure=measure_claims,
+        score=score_claims,
+        identity_extra={"score": "failed checks + r/(1+r)"},
+    )
     problem.check()
     return ClaimsPlan(spec, problem)
 
@@ -202,9 +225,12 @@ def write_claims(plan: ClaimsPlan, study, out: Path, wall_seconds: float) -> dic
     for raw in plan.problem.runs:
         scenario = validate_scenario(apply_overrides(copy.deepcopy(raw), dict(best.params), raw["name"]), raw["name"])
         scenarios[raw["name"]] = scenario
-        write_atomic(out / "best" / f"{raw['name']}.toml",
-                     (f"# fuzzyftc study {plan.spec.name}: the gains that met the most checks\n"
-                      + dump_scenario(scenario)).encode())
+        write_atomic(
+            out / "best" / f"{raw['name']}.toml",
+            (
+                f"# fuzzyftc study {plan.spec.name}: the gains that met the most checks\n" + dump_scenario(scenario)
+            ).encode(),
+        )
     results = dict(zip(scenarios, simulate_batch(list(scenarios.values()), keep="full")))
     claims = evaluate_claims(results)
     counts = {name: sum(bool(trial_scores(t).get(name)) for t in trials) for name in CHECKS}
@@ -216,36 +242,67 @@ def write_claims(plan: ClaimsPlan, study, out: Path, wall_seconds: float) -> dic
             bound[name] = float(np.abs(ideal).max())
     checks_table = []
     for name, claim, row in zip(CHECKS, CLAIMS, claims):
-        checks_table.append({"check": name, "case": claim.case, "claim": claim.text, "criterion": claim.criterion,
-                             "best_measured": row["measured"], "best_holds": row["holds"],
-                             "trials_meeting": counts[name], "detail": row["detail"]})
+        checks_table.append(
+            {
+                "check": name,
+                "case": claim.case,
+                "claim": claim.text,
+                "criterion": claim.criterion,
+                "best_measured": row["measured"],
+                "best_holds": row["holds"],
+                "trials_meeting": counts[name],
+                "detail": row["detail"],
+            }
+        )
     jointly = max((int(trial_scores(t).get("checks_met", 0)) for t in trials), default=0)
     summary = {
-        "study": plan.spec.name, "trials": len(trials), "seed": plan.spec.seed, "sampler": plan.spec.sampler,
-        "best_trial": best.number, "best_value": best.values[0], "best_params": best.params,
-        "best_met": int(sum(r["holds"] for r in claims)), "most_met_by_a_trial": jointly,
+        "study": plan.spec.name,
+        "trials": len(trials),
+        "seed": plan.spec.seed,
+        "sampler": plan.spec.sampler,
+        "best_trial": best.number,
+        "best_value": best.values[0],
+        "best_params": best.params,
+        "best_met": int(sum(r["holds"] for r in claims)),
+        "most_met_by_a_trial": jointly,
         "best_checks": [c["check"] for c in checks_table if c["best_holds"]],
-        "met_by_any": met_by_any, "met_by_none": [n for n in CHECKS if not counts[n]],
-        "checks": checks_table, "inverse_dynamics_peak": bound, "simulated_runs": 3 * len(trials),
+        "met_by_any": met_by_any,
+        "met_by_none": [n for n in CHECKS if not counts[n]],
+        "checks": checks_table,
+        "inverse_dynamics_peak": bound,
+        "simulated_runs": 3 * len(trials),
         "seconds": {"total": wall_seconds},
     }
     write_atomic(out / "trials.csv", trials_frame(study).to_csv(index=False, float_format="%.8g").encode())
     write_atomic(out / "summary.json", (json.dumps(to_json_ready(summary), indent=2) + "\n").encode())
-    rows = [(c["check"], c["case"], c["claim"], c["criterion"], c["best_measured"],
-             ("holds", "holds") if c["best_holds"] else ("does not hold", "fails"),
-             f"{c['trials_meeting']} of {len(trials)}") for c in checks_table]
-    table = _table(["check", "case", "the paper claims", "criterion", "best gains: measured", "best gains",
-                    "trials meeting it"], rows, numeric=("best gains: measured",))
+    rows = [
+        (
+            c["check"],
+            c["case"],
+            c["claim"],
+            c["criterion"],
+            c["best_measured"],
+            ("holds", "holds") if c["best_holds"] else ("does not hold", "fails"),
+            f"{c['trials_meeting']} of {len(trials)}",
+        )
+        for c in checks_table
+    ]
+    table = _table(
+        ["check", "case", "the paper claims", "criterion", "best gains: measured", "best gains", "trials meeting it"],
+        rows,
+        numeric=("best gains: measured",),
+    )
     params = _table(["parameter", "best value"], [(k, _fmt(v)) for k, v in best.params.items()])
     none = ", ".join(summary["met_by_none"]) or "none"
     html = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>fuzzyftc claims study</title><style>{STYLE}</style></head><body>
 <h1>The paper's claims, attainable or not</h1>
 <p>{len(trials)} DAFFTTC gain sets (sampler {escape(plan.spec.sampler)}, seed {plan.spec.seed}), each run on the three
-paper cases and scored by the number of the {len(CHECKS)} checks of <code>fuzzyftc reproduce</code> it fails (ties broken
-by tracking RMSE). The best gains meet <b>{summary['best_met']} of {len(CHECKS)}</b>; {len(met_by_any)} checks were met
+paper cases and scored by the number of the {len(CHECKS)} checks of <code>fuzzyftc reproduce</code> it fails \
+(ties broken
+by tracking RMSE). The best gains meet <b>{summary["best_met"]} of {len(CHECKS)}</b>; {len(met_by_any)} checks were met
 by at least one trial; met by none: {escape(none)}. Exact tracking of the reference needs a torque of up to
-{escape(', '.join(f'{k}: {v:.3g} N·m' for k, v in bound.items()))} (inverse dynamics through the faults, no
+{escape(", ".join(f"{k}: {v:.3g} N·m" for k, v in bound.items()))} (inverse dynamics through the faults, no
 disturbance), whatever the controller.</p>
 <h2>The checks</h2>{table}
 <h2>Best gains (trial {best.number})</h2>{params}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Optional
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.markup import escape
@@ -24,15 +24,21 @@ if TYPE_CHECKING:  # pragma: no cover
 def study(
     file: Annotated[Path, typer.Argument(help="The study file (TOML with a [study] or [claims] table)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for report.html, summary.json, study.db")] = Path(
-        "out/study"),
-    quick: Annotated[bool, typer.Option("--quick", help="The file's quick settings: a small budget, fewer seeds")] = False,
+        "out/study"
+    ),
+    quick: Annotated[
+        bool, typer.Option("--quick", help="The file's quick settings: a small budget, fewer seeds")
+    ] = False,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the tuning stored in DIR/study.db")] = False,
-    storage: Annotated[Optional[str], typer.Option(help="An Optuna database URL; default: sqlite DIR/study.db")] = None,
-    scheduler: Annotated[Optional[str], typer.Option(help="Address of an existing Dask scheduler")] = None,
-    workers: Annotated[Optional[int], typer.Option(min=1, help="Local cluster: worker processes (default: one "
-                                                               "per core)")] = None,
-    module: Annotated[Optional[list[str]], typer.Option(
-        "--module", "--plant-module", help="A module or .py file that registers plants or controllers")] = None,
+    storage: Annotated[str | None, typer.Option(help="An Optuna database URL; default: sqlite DIR/study.db")] = None,
+    scheduler: Annotated[str | None, typer.Option(help="Address of an existing Dask scheduler")] = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Local cluster: worker processes (default: one per core)")
+    ] = None,
+    module: Annotated[
+        list[str] | None,
+        typer.Option("--module", "--plant-module", help="A module or .py file that registers plants or controllers"),
+    ] = None,
 ):
     """Tune each controller of a study file on its training set, evaluate on its test set, write DIR/report.html."""
     from ..campaigns import RunEvaluator
@@ -86,8 +92,11 @@ def study(
     except ScenarioError as exc:
         _fail(str(exc))
     except KeyboardInterrupt:
-        _fail(f"interrupted; the trials told so far are in the storage: continue with fuzzyftc study {file} "
-              f"--out {out} --resume", EXIT_INTERRUPTED)
+        _fail(
+            f"interrupted; the trials told so far are in the storage: continue with fuzzyftc study {file} "
+            f"--out {out} --resume",
+            EXIT_INTERRUPTED,
+        )
     except Exception as exc:  # the cluster: a task that failed
         _fail(f"a batch failed: {type(exc).__name__}: {exc}; continue with --resume", EXIT_FAILED)
     for line in plan.closing(summary):

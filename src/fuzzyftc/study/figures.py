@@ -8,10 +8,10 @@ import math
 import matplotlib
 
 matplotlib.use("Agg")  # figures are written to files; no display is needed
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .stats import pareto_front, per_set, present_metrics  # noqa: E402
+from .stats import pareto_front, per_set, present_metrics
 
 
 def plot_pareto(trials: dict, x_label: str, y_label: str, path) -> None:
@@ -25,7 +25,7 @@ def plot_pareto(trials: dict, x_label: str, y_label: str, path) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for name, (x, y) in trials.items():
         x, y = np.asarray(x, float), np.asarray(y, float)
-        points, = ax.plot(x, y, ".", ms=3, alpha=0.3)
+        (points,) = ax.plot(x, y, ".", ms=3, alpha=0.3)
         front = pareto_front(x, y)
         ax.plot(x[front], y[front], "-o", ms=3, color=points.get_color(), label=f"{name} ({front.size} on the front)")
     for axis, values in (("x", [v[0] for v in trials.values()]), ("y", [v[1] for v in trials.values()])):
@@ -48,8 +48,9 @@ def plot_magnitudes(rows, path) -> None:
     sets' fault magnitude (a family without magnitudes: its sets in order)."""
     metrics = present_metrics(rows)
     families = list(dict.fromkeys(rows["family"]))
-    fig, axes = plt.subplots(len(metrics), len(families), figsize=(3.4 * len(families), 2.3 * len(metrics)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(metrics), len(families), figsize=(3.4 * len(families), 2.3 * len(metrics)), squeeze=False
+    )
     for i, (metric, label) in enumerate(metrics):
         table = per_set(rows, metric)
         for j, family in enumerate(families):
@@ -57,11 +58,17 @@ def plot_magnitudes(rows, path) -> None:
             for name, group in table[table["family"] == family].groupby("controller", sort=False):
                 magnitudes = group["magnitude"].to_numpy(float)
                 x = magnitudes if np.isfinite(magnitudes).all() else np.arange(len(group))
-                line, = ax.plot(x, group["mean"].to_numpy(float), "-o", ms=3, lw=1.2, label=name)
+                (line,) = ax.plot(x, group["mean"].to_numpy(float), "-o", ms=3, lw=1.2, label=name)
                 failed = group["failed"].to_numpy() > 0
                 if failed.any():  # failures marked at the panel's top edge
-                    ax.plot(x[failed], np.full(failed.sum(), 1.0), "x", color=line.get_color(),
-                            transform=ax.get_xaxis_transform(), clip_on=False)
+                    ax.plot(
+                        x[failed],
+                        np.full(failed.sum(), 1.0),
+                        "x",
+                        color=line.get_color(),
+                        transform=ax.get_xaxis_transform(),
+                        clip_on=False,
+                    )
             values = table[table["family"] == family]["mean"].to_numpy(float)
             values = values[np.isfinite(values) & (values > 0)]
             if values.size and values.max() > 100 * values.min():

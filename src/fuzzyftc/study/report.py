@@ -43,15 +43,17 @@ def _trial_values(study, x: str, y: str, failure: float):
 
 def representative(result: StudyResult):
     """Full trajectories of every tuned controller on the first seed of the report's test set."""
-    from ..simulation import simulate_batch
     from ..scenarios.loader import validate_scenario
+    from ..simulation import simulate_batch
 
     plan = result.plan
     names = list(dict.fromkeys(run.set for run in plan.test_runs))
     chosen = plan.spec.trajectory or names[len(names) // 2]
     index = next(j for j, run in enumerate(plan.test_runs) if run.set == chosen)
-    scenarios = [validate_scenario(plan.test_raws(name, result.best[name])[index], f"{name} on {chosen}")
-                 for name in plan.problems]
+    scenarios = [
+        validate_scenario(plan.test_raws(name, result.best[name])[index], f"{name} on {chosen}")
+        for name in plan.problems
+    ]
     return plan.test_runs[index], dict(zip(plan.problems, simulate_batch(scenarios, keep="full")))
 
 
@@ -73,26 +75,43 @@ def write_study(result: StudyResult, out: Path, wall_seconds: float) -> dict:
 
     for name, problem in plan.problems.items():
         scenario = problem.candidate_scenario(result.best[name], name=f"{spec.name}-{name}-tuned")
-        write_atomic(out / "best" / f"{name}.toml", (f"# fuzzyftc study {spec.name}: {name} as tuned on the "
-                                                     "training set\n" + dump_scenario(scenario)).encode())
-        write_atomic(out / "trials" / f"{name}.csv",
-                     trials_frame(result.studies[name]).to_csv(index=False, float_format="%.8g").encode())
+        write_atomic(
+            out / "best" / f"{name}.toml",
+            (f"# fuzzyftc study {spec.name}: {name} as tuned on the training set\n" + dump_scenario(scenario)).encode(),
+        )
+        write_atomic(
+            out / "trials" / f"{name}.csv",
+            trials_frame(result.studies[name]).to_csv(index=False, float_format="%.8g").encode(),
+        )
     write_atomic(out / "test_runs.csv", rows.to_csv(index=False, float_format="%.8g").encode())
     x_label, y_label = _trial_axes(result)
     failure = next(iter(plan.problems.values())).options.failure
-    plot_pareto({n: _trial_values(s, x_label, y_label, failure) for n, s in result.studies.items()}, x_label,
-                y_label, figures / "pareto.png")
+    plot_pareto(
+        {n: _trial_values(s, x_label, y_label, failure) for n, s in result.studies.items()},
+        x_label,
+        y_label,
+        figures / "pareto.png",
+    )
     plot_magnitudes(rows, figures / "magnitude.png")
     run, trajectories = representative(result)
-    plot_trajectories(trajectories, f"test set {run.set}, seed {run.seed}: every controller as tuned",
-                      figures / "trajectories.png")
+    plot_trajectories(
+        trajectories, f"test set {run.set}, seed {run.seed}: every controller as tuned", figures / "trajectories.png"
+    )
     test_runs = {name: int((rows["controller"] == name).sum()) for name in plan.problems}
     summary = {
-        "study": spec.name, "description": spec.description, "seed": spec.seed, "sampler": spec.sampler,
-        "budget": spec.budget, "trials": plan.trials, "train_runs": plan.train_runs,
-        "test_runs": len(plan.test_runs), "primary": primary_metric,
+        "study": spec.name,
+        "description": spec.description,
+        "seed": spec.seed,
+        "sampler": spec.sampler,
+        "budget": spec.budget,
+        "trials": plan.trials,
+        "train_runs": plan.train_runs,
+        "test_runs": len(plan.test_runs),
+        "primary": primary_metric,
         "simulated_runs": {n: {"tuning": result.tuning_runs[n], "test": test_runs[n]} for n in plan.problems},
-        "best": result.best, "ranking": table.to_dict("records"), "verdict": sentences,
+        "best": result.best,
+        "ranking": table.to_dict("records"),
+        "verdict": sentences,
         "seconds": {**result.seconds, "total": wall_seconds},
     }
     write_atomic(out / "summary.json", (json.dumps(to_json_ready(summary), indent=2) + "\n").encode())
@@ -113,29 +132,47 @@ def ranking_rows(table, metrics) -> list[tuple]:
 
 def render(summary: dict, table, rows, figures: Path) -> str:
     metrics = present_metrics(rows)
-    ranking_html = _table(["rank", "controller", "failed / test runs", *[label for _, label in metrics]],
-                          ranking_rows(table, metrics))
-    runs_html = _table(["controller", "tuning runs", "test runs", "tuned parameters"],
-                       [(n, v["tuning"], v["test"], ", ".join(f"{k} = {_fmt(p)}" for k, p in summary["best"][n].items()))
-                        for n, v in summary["simulated_runs"].items()], numeric=("tuning runs", "test runs"))
+    ranking_html = _table(
+        ["rank", "controller", "failed / test runs", *[label for _, label in metrics]], ranking_rows(table, metrics)
+    )
+    runs_html = _table(
+        ["controller", "tuning runs", "test runs", "tuned parameters"],
+        [
+            (n, v["tuning"], v["test"], ", ".join(f"{k} = {_fmt(p)}" for k, p in summary["best"][n].items()))
+            for n, v in summary["simulated_runs"].items()
+        ],
+        numeric=("tuning runs", "test runs"),
+    )
     sets = per_set(rows, summary["primary"])
-    sets_html = _table(["controller", "test set", "family", "magnitude", f"mean {summary['primary']}", "failed"],
-                       [(r["controller"], r["set"], r["family"], r["magnitude"], r["mean"],
-                         f"{int(r['failed'])} / {int(r['runs'])}") for _, r in sets.iterrows()],
-                       numeric=("magnitude", f"mean {summary['primary']}"))
-    seconds = _table(["phase", "wall time [s]"], [(k, float(v)) for k, v in summary["seconds"].items()],
-                     numeric=("wall time [s]",))
+    sets_html = _table(
+        ["controller", "test set", "family", "magnitude", f"mean {summary['primary']}", "failed"],
+        [
+            (
+                r["controller"],
+                r["set"],
+                r["family"],
+                r["magnitude"],
+                r["mean"],
+                f"{int(r['failed'])} / {int(r['runs'])}",
+            )
+            for _, r in sets.iterrows()
+        ],
+        numeric=("magnitude", f"mean {summary['primary']}"),
+    )
+    seconds = _table(
+        ["phase", "wall time [s]"], [(k, float(v)) for k, v in summary["seconds"].items()], numeric=("wall time [s]",)
+    )
     verdict_html = "".join(f"<li>{escape(s)}</li>" for s in summary["verdict"])
     return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>fuzzyftc study {escape(summary['study'])}</title>
+<html lang="en"><head><meta charset="utf-8"><title>fuzzyftc study {escape(summary["study"])}</title>
 <style>{STYLE}</style></head><body>
-<h1>Study {escape(summary['study'])}</h1>
-<p>{escape(summary['description'])}</p>
-<p>Each controller was tuned on the same {summary['train_runs']} training runs for {summary['trials']} trials
-(sampler {escape(summary['sampler'])}, seed {summary['seed']}, budget {summary['budget']} simulated runs), then
-evaluated once with its chosen parameters on {summary['test_runs']} held-out test runs that share no scenario with
+<h1>Study {escape(summary["study"])}</h1>
+<p>{escape(summary["description"])}</p>
+<p>Each controller was tuned on the same {summary["train_runs"]} training runs for {summary["trials"]} trials
+(sampler {escape(summary["sampler"])}, seed {summary["seed"]}, budget {summary["budget"]} simulated runs), then
+evaluated once with its chosen parameters on {summary["test_runs"]} held-out test runs that share no scenario with
 the training runs. Means are over the completed test runs; brackets are 95 % percentile bootstrap intervals;
-ranked by failed runs, then by mean {escape(summary['primary'])}.</p>
+ranked by failed runs, then by mean {escape(summary["primary"])}.</p>
 <h2 id="verdict">Verdict</h2>
 <ul>{verdict_html}</ul>
 <h2 id="ranking">Ranking on the test set</h2>
@@ -143,15 +180,14 @@ ranked by failed runs, then by mean {escape(summary['primary'])}.</p>
 <h2 id="runs">Simulated runs and tuned parameters</h2>
 {runs_html}
 <h2 id="pareto">Pareto fronts of the tuning trials</h2>
-{_img(figures / 'pareto.png', 'Pareto fronts')}
+{_img(figures / "pareto.png", "Pareto fronts")}
 <h2 id="magnitude">Metrics against fault magnitude (crosses at the top: failed runs)</h2>
-{_img(figures / 'magnitude.png', 'metrics against fault magnitude')}
+{_img(figures / "magnitude.png", "metrics against fault magnitude")}
 <h2 id="trajectories">Representative trajectories</h2>
-{_img(figures / 'trajectories.png', 'trajectories')}
+{_img(figures / "trajectories.png", "trajectories")}
 <h2 id="sets">Per test set</h2>
 {sets_html}
 <h2 id="time">Wall time</h2>
 {seconds}
 </body></html>
 """
-

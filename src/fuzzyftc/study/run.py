@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
 from ..tuning.files import expand_sets, read_base
@@ -61,15 +62,17 @@ class StudyPlan:
 
     def describe(self) -> str:
         """One line about what the study runs."""
-        return (f"study {self.spec.name}: {len(self.problems)} controllers ({', '.join(self.problems)}), each tuned "
-                f"for {self.trials} trials x {self.train_runs} training runs = {self.trials * self.train_runs} "
-                f"simulated runs, then tested on {len(self.test_runs)} held-out runs")
+        return (
+            f"study {self.spec.name}: {len(self.problems)} controllers ({', '.join(self.problems)}), each tuned "
+            f"for {self.trials} trials x {self.train_runs} training runs = {self.trials * self.train_runs} "
+            f"simulated runs, then tested on {len(self.test_runs)} held-out runs"
+        )
 
-    def execute(self, storage: str, evaluator, **progress) -> "StudyResult":
+    def execute(self, storage: str, evaluator, **progress) -> StudyResult:
         """:func:`run_study` of this plan."""
         return run_study(self, storage, evaluator, **progress)
 
-    def write(self, result: "StudyResult", out: Path, wall_seconds: float) -> dict:
+    def write(self, result: StudyResult, out: Path, wall_seconds: float) -> dict:
         """:func:`fuzzyftc.study.write_study` of a result of this plan."""
         from .report import write_study
 
@@ -78,9 +81,11 @@ class StudyPlan:
     def closing(self, summary: dict) -> list[str]:
         """The lines the command prints at the end: the ranking and the verdict."""
         primary = summary["primary"]
-        lines = [f"{r['rank']}. {r['controller']}: {r['failed']} of {r['runs']} failed, mean {primary} "
-                 f"{r[primary]:.4g} [{r[primary + '_low']:.4g}, {r[primary + '_high']:.4g}]"
-                 for r in summary["ranking"]]
+        lines = [
+            f"{r['rank']}. {r['controller']}: {r['failed']} of {r['runs']} failed, mean {primary} "
+            f"{r[primary]:.4g} [{r[primary + '_low']:.4g}, {r[primary + '_high']:.4g}]"
+            for r in summary["ranking"]
+        ]
         return lines + summary["verdict"]
 
     def test_raws(self, controller: str, params: dict) -> list[dict]:
@@ -116,22 +121,32 @@ def plan_study(spec: StudySection, folder: Path, label: str, modules: tuple[str,
     except ScenarioError as exc:
         raise TuningError(str(exc)) from None
     if spec.budget < len(train):
-        raise TuningError(f"{label}: study.budget = {spec.budget}: below the {len(train)} training runs one trial "
-                          "needs; give a budget of at least that")
+        raise TuningError(
+            f"{label}: study.budget = {spec.budget}: below the {len(train)} training runs one trial "
+            "needs; give a budget of at least that"
+        )
     seen = {scenario_identity(raw, f"{label}: train {raw['name']}"): raw["name"] for raw in train}
     for run in test:
         key = scenario_identity(run.raw, f"{label}: test {run.raw['name']}")
         if key in seen:
-            raise TuningError(f"{label}: test run {run.raw['name']!r} is the training run {seen[key]!r}; the test "
-                              "set must be held out (change its fault, onset, noise or seeds)")
+            raise TuningError(
+                f"{label}: test run {run.raw['name']!r} is the training run {seen[key]!r}; the test "
+                "set must be held out (change its fault, onset, noise or seeds)"
+            )
     options = TuneOptions.model_validate({k: getattr(spec, k) for k in TuneOptions.model_fields})
     problems, sets = {}, {}
     for entry in spec.controllers:
-        runs = [apply_overrides(copy.deepcopy(raw), copy.deepcopy(entry.set), f"{label}: {entry.name}")
-                for raw in train]
-        problem = TuningProblem(name=f"{spec.name}-{entry.name}",
-                                base=apply_overrides(copy.deepcopy(shared), copy.deepcopy(entry.set), entry.name),
-                                runs=runs, parameters=list(entry.parameters), options=options, modules=modules)
+        runs = [
+            apply_overrides(copy.deepcopy(raw), copy.deepcopy(entry.set), f"{label}: {entry.name}") for raw in train
+        ]
+        problem = TuningProblem(
+            name=f"{spec.name}-{entry.name}",
+            base=apply_overrides(copy.deepcopy(shared), copy.deepcopy(entry.set), entry.name),
+            runs=runs,
+            parameters=list(entry.parameters),
+            options=options,
+            modules=modules,
+        )
         problem.check()
         problems[entry.name], sets[entry.name] = problem, dict(entry.set)
     return StudyPlan(spec, shared, problems, sets, test, spec.budget // len(train))
@@ -149,8 +164,15 @@ class StudyResult:
     seconds: dict[str, float] = field(default_factory=dict)  # phase -> wall time
 
 
-def run_study(plan: StudyPlan, storage: str, evaluator, *, resume: bool = False,
-              on_controller: Callable[[str], None] | None = None, on_batch=None) -> "StudyResult":
+def run_study(
+    plan: StudyPlan,
+    storage: str,
+    evaluator,
+    *,
+    resume: bool = False,
+    on_controller: Callable[[str], None] | None = None,
+    on_batch=None,
+) -> StudyResult:
     """Tune each controller of ``plan`` in ``storage`` and evaluate all on the test runs.
 
     Parameters

@@ -48,8 +48,9 @@ class ControllerEntry(Table):
     """One ``[[study.controllers]]`` entry: a name, its overrides, its tuned parameters."""
 
     name: str = Field(min_length=1, description="its name in tables and figures")
-    set: dict[str, Any] = Field(default_factory=dict, description="overrides that make this controller "
-                                                                  "(controller.kind and fixed values)")
+    set: dict[str, Any] = Field(
+        default_factory=dict, description="overrides that make this controller (controller.kind and fixed values)"
+    )
     parameters: list[Parameter] = Field(min_length=1, description="the parameters tuning may change")
 
     @model_validator(mode="after")
@@ -89,8 +90,9 @@ class StudySection(TuneOptions):
     controllers: list[ControllerEntry] = Field(min_length=1, description="the controllers compared")
     train: list[ScenarioSet] = Field(min_length=1, description="the training scenario sets")
     test: list[TestSet] = Field(min_length=1, description="the held-out test scenario sets")
-    trajectory: str | None = Field(None, description="the test set whose first seed's trajectories the report "
-                                                     "draws (default: the middle one)")
+    trajectory: str | None = Field(
+        None, description="the test set whose first seed's trajectories the report draws (default: the middle one)"
+    )
     quick: Quick | None = Field(None, description="what --quick changes: budget, seeds, test")
 
     @model_validator(mode="after")
@@ -100,20 +102,24 @@ class StudySection(TuneOptions):
             if len(set(names)) != len(names):
                 raise ValueError(f"study.{what}: names must be distinct, got {names}")
         if self.trajectory is not None and self.trajectory not in [t.name for t in self.test]:
-            raise ValueError(f"trajectory = {self.trajectory!r}: not a test set; test sets: "
-                             f"{', '.join(t.name for t in self.test)}")
+            raise ValueError(
+                f"trajectory = {self.trajectory!r}: not a test set; test sets: {', '.join(t.name for t in self.test)}"
+            )
         return self
 
-    def quickened(self) -> "StudySection":
+    def quickened(self) -> StudySection:
         """The study as ``--quick`` runs it (the quick budget, fewer seeds and test sets)."""
         if self.quick is None:
             return self
-        cut = lambda sets: [s.model_copy(update={"seeds": s.seeds[: self.quick.seeds]})  # noqa: E731
-                            if s.seeds and self.quick.seeds else s for s in sets]
+        cut = lambda sets: [
+            s.model_copy(update={"seeds": s.seeds[: self.quick.seeds]}) if s.seeds and self.quick.seeds else s
+            for s in sets
+        ]
         test = cut(self.test)[: self.quick.test] if self.quick.test else cut(self.test)
         trajectory = self.trajectory if self.trajectory in [t.name for t in test] else None
-        return self.model_copy(update={"budget": self.quick.budget, "train": cut(self.train), "test": test,
-                                       "trajectory": trajectory})
+        return self.model_copy(
+            update={"budget": self.quick.budget, "train": cut(self.train), "test": test, "trajectory": trajectory}
+        )
 
 
 class StudyFile(Table):

@@ -57,8 +57,14 @@ def bootstrap_mean(values, seed: int) -> tuple[float, float, float]:
     mean = float(x.mean())
     if x.size < 2 or np.ptp(x) == 0:
         return mean, mean, mean
-    ci = bootstrap((x,), np.mean, n_resamples=RESAMPLES, confidence_level=CONFIDENCE, method="percentile",
-                   random_state=np.random.default_rng(seed)).confidence_interval
+    ci = bootstrap(
+        (x,),
+        np.mean,
+        n_resamples=RESAMPLES,
+        confidence_level=CONFIDENCE,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    ).confidence_interval
     return mean, float(ci.low), float(ci.high)
 
 
@@ -96,10 +102,17 @@ def paired_ratio(rows: pd.DataFrame, metric: str, leader: str, other: str, seed:
     ratio = float(both["other"].mean() / both["leader"].mean())
     if len(both) < 2:
         return {"pairs": 1, "ratio": ratio, "low": ratio, "high": ratio}
-    statistic = lambda a, b, axis=-1: np.mean(b, axis=axis) / np.mean(a, axis=axis)  # noqa: E731
-    ci = bootstrap((both["leader"].to_numpy(), both["other"].to_numpy()), statistic, paired=True,
-                   n_resamples=RESAMPLES, confidence_level=CONFIDENCE, method="percentile", vectorized=True,
-                   random_state=np.random.default_rng(seed)).confidence_interval
+    statistic = lambda a, b, axis=-1: np.mean(b, axis=axis) / np.mean(a, axis=axis)
+    ci = bootstrap(
+        (both["leader"].to_numpy(), both["other"].to_numpy()),
+        statistic,
+        paired=True,
+        n_resamples=RESAMPLES,
+        confidence_level=CONFIDENCE,
+        method="percentile",
+        vectorized=True,
+        random_state=np.random.default_rng(seed),
+    ).confidence_interval
     return {"pairs": len(both), "ratio": ratio, "low": float(ci.low), "high": float(ci.high)}
 
 
@@ -109,8 +122,11 @@ def per_set(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
     frame = rows[["controller", "set", "family", "magnitude"]].copy()
     frame["value"] = per_run(rows, metric)
     frame["failed"] = (rows["outcome"] != "completed").astype(int)
-    return (frame.groupby(["controller", "set", "family", "magnitude"], sort=False, dropna=False)
-            .agg(mean=("value", "mean"), failed=("failed", "sum"), runs=("failed", "size")).reset_index())
+    return (
+        frame.groupby(["controller", "set", "family", "magnitude"], sort=False, dropna=False)
+        .agg(mean=("value", "mean"), failed=("failed", "sum"), runs=("failed", "size"))
+        .reset_index()
+    )
 
 
 def _number(value: float) -> str:
@@ -127,12 +143,15 @@ def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) ->
     sentences.append(
         f"{leader} ranks first: {int(lead['failed'])} of {int(lead['runs'])} test runs failed, mean "
         f"{labels.get(primary, primary)} {_number(lead[primary])} (95 % CI {_number(lead[primary + '_low'])} to "
-        f"{_number(lead[primary + '_high'])}).")
+        f"{_number(lead[primary + '_high'])})."
+    )
     for _, row in table.iloc[1:].iterrows():
         pair = paired_ratio(rows, primary, leader, row["controller"], seed)
         if not np.isfinite(pair["ratio"]):
-            sentences.append(f"{row['controller']}: no test run completed by both it and {leader}, "
-                             f"{int(row['failed'])} of {int(row['runs'])} failed.")
+            sentences.append(
+                f"{row['controller']}: no test run completed by both it and {leader}, "
+                f"{int(row['failed'])} of {int(row['runs'])} failed."
+            )
             continue
         if pair["low"] > 1:
             how = "worse, a difference the 95 % interval does not cross 1"
@@ -143,7 +162,8 @@ def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) ->
         sentences.append(
             f"{row['controller']} (rank {int(row['rank'])}, {int(row['failed'])} failed): its mean {primary} is "
             f"{pair['ratio']:.2f} times {leader}'s over the {pair['pairs']} runs both completed "
-            f"(95 % CI {pair['low']:.2f} to {pair['high']:.2f}): {how}.")
+            f"(95 % CI {pair['low']:.2f} to {pair['high']:.2f}): {how}."
+        )
     for metric, label in present_metrics(rows):
         if metric == primary or table[metric].isna().all():
             continue
@@ -156,8 +176,10 @@ def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) ->
             margin = f", tied at three digits with {runner_up}"
         else:
             margin = f", next best {runner_up} {_number(others.min())}"
-        sentences.append(f"Lowest {label}: {best['controller']}, {_number(best[metric])} "
-                         f"(95 % CI {_number(best[metric + '_low'])} to {_number(best[metric + '_high'])}){margin}.")
+        sentences.append(
+            f"Lowest {label}: {best['controller']}, {_number(best[metric])} "
+            f"(95 % CI {_number(best[metric + '_low'])} to {_number(best[metric + '_high'])}){margin}."
+        )
     sets = per_set(rows, primary)
     for name, group in sets.groupby("controller", sort=False):
         failed = group[group["failed"] > 0]
@@ -167,13 +189,19 @@ def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) ->
         finite = group.dropna(subset=["mean"])
         if len(finite):
             worst = finite.loc[finite["mean"].idxmax()]
-            sentences.append(f"{name} is weakest on {worst['set']}: mean {primary} {_number(worst['mean'])}, "
-                             f"against {_number(finite['mean'].min())} on its easiest test set.")
-        missing = table.loc[table["controller"] == name, "recovery_time_missing"] if "recovery_time_missing" in \
-            table else pd.Series(dtype=float)
+            sentences.append(
+                f"{name} is weakest on {worst['set']}: mean {primary} {_number(worst['mean'])}, "
+                f"against {_number(finite['mean'].min())} on its easiest test set."
+            )
+        missing = (
+            table.loc[table["controller"] == name, "recovery_time_missing"]
+            if "recovery_time_missing" in table
+            else pd.Series(dtype=float)
+        )
         if len(missing) and int(missing.iloc[0]) > 0:
-            sentences.append(f"{name} never returned into the recovery band in {int(missing.iloc[0])} completed "
-                             "test runs.")
+            sentences.append(
+                f"{name} never returned into the recovery band in {int(missing.iloc[0])} completed test runs."
+            )
     return sentences
 
 
@@ -186,8 +214,10 @@ def at_bounds(parameters, params: dict, margin: float = 0.02) -> list[str]:
             continue
         u = p.to_unit(params[p.key])
         if u <= margin or u >= 1 - margin:
-            edge.append(f"{p.key} = {params[p.key]:.4g} ({'lower' if u <= margin else 'upper'} bound "
-                        f"{p.low if u <= margin else p.high:g})")
+            edge.append(
+                f"{p.key} = {params[p.key]:.4g} ({'lower' if u <= margin else 'upper'} bound "
+                f"{p.low if u <= margin else p.high:g})"
+            )
     return edge
 
 
@@ -197,8 +227,10 @@ def edge_sentences(problems: dict, best: dict) -> list[str]:
     for name, problem in problems.items():
         edge = at_bounds(problem.parameters, best[name])
         if edge:
-            out.append(f"{name}'s tuned values at the edge of their ranges: {'; '.join(edge)}; its ranking holds "
-                       "for these ranges, wider ones might move it.")
+            out.append(
+                f"{name}'s tuned values at the edge of their ranges: {'; '.join(edge)}; its ranking holds "
+                "for these ranges, wider ones might move it."
+            )
     return out
 
 
@@ -206,9 +238,12 @@ def saturation_sentences(table: pd.DataFrame, horizon: float) -> list[str]:
     """A sentence per controller that spends more than a tenth of the run at the actuator limit."""
     if "saturated_time" not in table:
         return []
-    return [f"{r['controller']} spends {r['saturated_time']:.3g} s of the {horizon:g} s runs at the actuator limit "
-            f"(mean; peak commanded |u| {_number(r.get('u_peak', math.nan))} N·m): it works saturated."
-            for _, r in table.iterrows() if np.isfinite(r["saturated_time"]) and r["saturated_time"] > 0.1 * horizon]
+    return [
+        f"{r['controller']} spends {r['saturated_time']:.3g} s of the {horizon:g} s runs at the actuator limit "
+        f"(mean; peak commanded |u| {_number(r.get('u_peak', math.nan))} N·m): it works saturated."
+        for _, r in table.iterrows()
+        if np.isfinite(r["saturated_time"]) and r["saturated_time"] > 0.1 * horizon
+    ]
 
 
 def pareto_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -20,6 +20,22 @@ from .problem import TuningProblem, available_metrics, score_rows
 from .spec import Objective, Parameter, TuneOptions, TuningError, read_tune_file
 from .tuner import completed_trials, open_study, run_tuning, select_trial, storage_url, trial_runs
 
-__all__ = ["Objective", "Parameter", "TuneOptions", "TuningError", "TuningProblem", "available_metrics",
-           "completed_trials", "load_problem", "open_study", "read_tune_file", "run_tuning", "score_rows",
-           "select_trial", "storage_url", "trial_runs", "trials_frame", "write_outputs"]
+__all__ = [
+    "Objective",
+    "Parameter",
+    "TuneOptions",
+    "TuningError",
+    "TuningProblem",
+    "available_metrics",
+    "completed_trials",
+    "load_problem",
+    "open_study",
+    "read_tune_file",
+    "run_tuning",
+    "score_rows",
+    "select_trial",
+    "storage_url",
+    "trial_runs",
+    "trials_frame",
+    "write_outputs",
+]

@@ -8,7 +8,7 @@ the storage; ``--resume`` continues).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -29,12 +29,27 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT):
 
 def trial_progress(console: Console):
     """A Rich progress bar of trials with the best value so far and the runs per second."""
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("trials"),
-                    TextColumn("best {task.fields[best]}"), TextColumn("{task.fields[rate]}"),
-                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console)
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("trials"),
+        TextColumn("best {task.fields[best]}"),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+    )
 
 
 def prepare_folder(out: Path) -> None:
@@ -50,19 +65,29 @@ def prepare_folder(out: Path) -> None:
 
 def tune(
     file: Annotated[Path, typer.Argument(help="The tuning file (TOML with a [tune] table)")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for tuning.db, best.toml, trials.csv")] = Path("out/tune"),
-    storage: Annotated[Optional[str], typer.Option(help="An Optuna database URL (e.g. postgresql://host/db); "
-                                                        "default: sqlite DIR/tuning.db")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="Continue the study stored for this file: the trial "
-                                                          "count goes on")] = False,
-    trials: Annotated[Optional[int], typer.Option(min=1, help="Completed trials to reach (default: the file's "
-                                                              "tune.trials)")] = None,
-    scheduler: Annotated[Optional[str], typer.Option(help="Address of an existing Dask scheduler; default: a "
-                                                          "local cluster")] = None,
-    workers: Annotated[Optional[int], typer.Option(min=1, help="Local cluster: worker processes (default: one "
-                                                               "per core)")] = None,
-    module: Annotated[Optional[list[str]], typer.Option(
-        "--module", "--plant-module", help="A module or .py file that registers plants or controllers")] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for tuning.db, best.toml, trials.csv")] = Path(
+        "out/tune"
+    ),
+    storage: Annotated[
+        str | None,
+        typer.Option(help="An Optuna database URL (e.g. postgresql://host/db); default: sqlite DIR/tuning.db"),
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the study stored for this file: the trial count goes on")
+    ] = False,
+    trials: Annotated[
+        int | None, typer.Option(min=1, help="Completed trials to reach (default: the file's tune.trials)")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Address of an existing Dask scheduler; default: a local cluster")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Local cluster: worker processes (default: one per core)")
+    ] = None,
+    module: Annotated[
+        list[str] | None,
+        typer.Option("--module", "--plant-module", help="A module or .py file that registers plants or controllers"),
+    ] = None,
 ):
     """Tune the parameters a tuning file names; write DIR/best.toml (runs with `fuzzyftc run`)."""
     from ..campaigns import RunEvaluator
@@ -83,16 +108,22 @@ def tune(
         _fail(str(exc))
     target = trials or spec.trials
     url = storage_url(storage or str(out / "tuning.db"))
-    console.print(f"[bold]{escape(problem.name)}[/]: {len(problem.parameters)} parameters, "
-                  f"{len(problem.runs)} runs per candidate, sampler {spec.sampler}, batches of {spec.batch}; "
-                  f"objectives: {escape(', '.join(problem.objective_labels))}", highlight=False)
+    console.print(
+        f"[bold]{escape(problem.name)}[/]: {len(problem.parameters)} parameters, "
+        f"{len(problem.runs)} runs per candidate, sampler {spec.sampler}, batches of {spec.batch}; "
+        f"objectives: {escape(', '.join(problem.objective_labels))}",
+        highlight=False,
+    )
     bar = trial_progress(console)
     task = bar.add_task("tuning", total=target, best="-", rate="")
 
     def on_start(done, stale):
         if done or stale:
-            console.print(f"resuming: {done} trials done" + (f", {stale} left running by the stop marked failed"
-                                                            if stale else ""), highlight=False)
+            console.print(
+                f"resuming: {done} trials done"
+                + (f", {stale} left running by the stop marked failed" if stale else ""),
+                highlight=False,
+            )
         bar.update(task, completed=done)
         bar.start()
 
@@ -111,20 +142,26 @@ def tune(
         _fail(str(exc))
     except KeyboardInterrupt:
         bar.stop()
-        _fail(f"interrupted; the trials told so far are stored: continue with fuzzyftc tune {file} --out {out} "
-              "--resume", EXIT_INTERRUPTED)
+        _fail(
+            f"interrupted; the trials told so far are stored: continue with fuzzyftc tune {file} --out {out} --resume",
+            EXIT_INTERRUPTED,
+        )
     except Exception as exc:  # the cluster: a task that failed
         bar.stop()
-        _fail(f"a batch failed: {type(exc).__name__}: {exc}; the trials told so far are stored, continue with "
-              "--resume", EXIT_FAILED)
+        _fail(
+            f"a batch failed: {type(exc).__name__}: {exc}; the trials told so far are stored, continue with --resume",
+            EXIT_FAILED,
+        )
     from .files import trials_frame
     from .tuner import select_trial
 
     chosen = select_trial(study)
-    console.print(f"{len(trials_frame(study))} trials ({trial_runs(study):,} simulated runs in the completed ones); "
-                  f"chosen trial {chosen.number}: "
-                  + ", ".join(f"{label} = {v:.6g}" for label, v in zip(problem.objective_labels, chosen.values)),
-                  highlight=False)
+    console.print(
+        f"{len(trials_frame(study))} trials ({trial_runs(study):,} simulated runs in the completed ones); "
+        f"chosen trial {chosen.number}: "
+        + ", ".join(f"{label} = {v:.6g}" for label, v in zip(problem.objective_labels, chosen.values)),
+        highlight=False,
+    )
     for key, value in chosen.params.items():
         console.print(f"  {key} = {value!r}", highlight=False)
     console.print(f"best scenario: {best}  (fuzzyftc run {best})", highlight=False)

@@ -60,8 +60,14 @@ def problem_from_spec(spec: TuneSection, folder: Path, label: str, modules: tupl
         shared = apply_overrides(copy.deepcopy(base), copy.deepcopy(spec.set), f"{label}: tune.set")
     except ScenarioError as exc:
         raise TuningError(str(exc)) from None
-    problem = TuningProblem(name=spec.name, base=shared, runs=expand_sets(shared, spec.scenarios, label),
-                            parameters=list(spec.parameters), options=_options_only(spec), modules=tuple(modules))
+    problem = TuningProblem(
+        name=spec.name,
+        base=shared,
+        runs=expand_sets(shared, spec.scenarios, label),
+        parameters=list(spec.parameters),
+        options=_options_only(spec),
+        modules=tuple(modules),
+    )
     problem.check()
     return problem
 
@@ -106,14 +112,17 @@ def write_outputs(problem: TuningProblem, study, out: Path) -> Path:
 
     chosen = select_trial(study)
     scenario = problem.candidate_scenario(chosen.params, name=f"{problem.name}-best")
-    header = (f"# fuzzyftc tune: trial {chosen.number} of study {problem.name!r}; "
-              + ", ".join(f"{label} = {value:.6g}" for label, value in zip(problem.objective_labels, chosen.values))
-              + "\n")
+    header = (
+        f"# fuzzyftc tune: trial {chosen.number} of study {problem.name!r}; "
+        + ", ".join(f"{label} = {value:.6g}" for label, value in zip(problem.objective_labels, chosen.values))
+        + "\n"
+    )
     write_atomic(out / "best.toml", (header + dump_scenario(scenario)).encode())
     frame = trials_frame(study)
     write_atomic(out / "trials.csv", frame.to_csv(index=False, float_format="%.10g").encode())
     if len(study.directions) > 1:
         front = {t.number for t in study.best_trials}
-        write_atomic(out / "pareto.csv", frame[frame["number"].isin(front)].to_csv(
-            index=False, float_format="%.10g").encode())
+        write_atomic(
+            out / "pareto.csv", frame[frame["number"].isin(front)].to_csv(index=False, float_format="%.10g").encode()
+        )
     return out / "best.toml"

@@ -52,8 +52,12 @@ def make_sampler(name: str, seed: int, population: int | None):
         if name == "tpe":
             return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
         if name == "cmaes":
-            return optuna.samplers.CmaEsSampler(seed=seed, popsize=population, warn_independent_sampling=False,
-                                                independent_sampler=optuna.samplers.RandomSampler(seed=seed))
+            return optuna.samplers.CmaEsSampler(
+                seed=seed,
+                popsize=population,
+                warn_independent_sampling=False,
+                independent_sampler=optuna.samplers.RandomSampler(seed=seed),
+            )
         if name == "nsga2":
             return optuna.samplers.NSGAIISampler(seed=seed, population_size=population or 50)
         return optuna.samplers.RandomSampler(seed=seed)
@@ -63,8 +67,9 @@ class Swarm:
     """Nevergrad's particle swarm over the unit cube of ``parameters``, proposing one candidate at
     a time; ``batch`` candidates are in flight at once (nevergrad's ``num_workers``)."""
 
-    def __init__(self, parameters: list[Parameter], seed: int, batch: int, population: int | None,
-                 maximize: bool = False):
+    def __init__(
+        self, parameters: list[Parameter], seed: int, batch: int, population: int | None, maximize: bool = False
+    ):
         import nevergrad as ng
 
         self.parameters = parameters

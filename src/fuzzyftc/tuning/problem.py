@@ -11,8 +11,9 @@ objective's statistic; a run that diverged, raised, or whose value is not finite
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -52,12 +53,14 @@ def run_values(rows, objective: Objective, failure: float) -> np.ndarray:
     for term in objective.all_terms:
         columns = metric_columns(term.metric, rows.columns)
         if not columns:
-            raise TuningError(f"metric {term.metric!r}: not a metric of these runs; they have: "
-                              f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}")
+            raise TuningError(
+                f"metric {term.metric!r}: not a metric of these runs; they have: "
+                f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}"
+            )
         values = rows[columns].apply(lambda c: c.astype(float)).to_numpy(dtype=float)
         combined = _ACROSS[objective.across](values, axis=1)
         with np.errstate(all="ignore"):
-            total = total + term.weight * combined ** term.power
+            total = total + term.weight * combined**term.power
     completed = (rows["outcome"] == "completed").to_numpy()
     return np.where(completed & np.isfinite(total), total, failure)
 
@@ -126,9 +129,14 @@ class TuningProblem:
     def identity(self) -> dict:
         """Everything a trial's value depends on (not the number of trials): a resumed tuning run
         must match it."""
-        return {"runs": self.runs, "parameters": [p.model_dump(mode="json") for p in self.parameters],
-                "options": self.options.model_dump(mode="json"), "modules": list(self.modules),
-                "measure": getattr(self.measure, "__qualname__", None), **self.identity_extra}
+        return {
+            "runs": self.runs,
+            "parameters": [p.model_dump(mode="json") for p in self.parameters],
+            "options": self.options.model_dump(mode="json"),
+            "modules": list(self.modules),
+            "measure": getattr(self.measure, "__qualname__", None),
+            **self.identity_extra,
+        }
 
     @property
     def hash(self) -> str:
@@ -168,8 +176,10 @@ class TuningProblem:
                 for term in objective.all_terms:
                     if not metric_columns(term.metric, names):
                         suffixes = sorted({n.split(".", 1)[1] for n in names})
-                        raise TuningError(f"{label}: objective {objective.label!r}: metric {term.metric!r} is not "
-                                          f"reported by this run; it reports {', '.join(sorted(names))} "
-                                          f"(or without prefix: {', '.join(suffixes)})")
+                        raise TuningError(
+                            f"{label}: objective {objective.label!r}: metric {term.metric!r} is not "
+                            f"reported by this run; it reports {', '.join(sorted(names))} "
+                            f"(or without prefix: {', '.join(suffixes)})"
+                        )
         if not self.runs:
             raise TuningError(f"{self.name}: no training runs")

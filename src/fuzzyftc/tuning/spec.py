@@ -39,8 +39,8 @@ import hashlib
 import json
 import math
 import re
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Literal, get_args
 
 import numpy as np
@@ -151,8 +151,10 @@ class Objective(Table):
     metric: str | None = Field(None, description="a metric: y1.rmse (one column) or rmse (over outputs, see across)")
     terms: list[Term] | None = Field(None, description="or a weighted sum of metrics, weight * metric^power")
     statistic: str = Field("mean", description="over the runs: mean, median, max, min, std or pNN (a percentile)")
-    across: Literal["max", "mean", "sum"] = Field("max", description="how a metric without an output prefix combines "
-                                                                     "the outputs (or inputs): the worst, mean or sum")
+    across: Literal["max", "mean", "sum"] = Field(
+        "max",
+        description="how a metric without an output prefix combines the outputs (or inputs): the worst, mean or sum",
+    )
     direction: Direction = Field("minimize", description="minimize or maximize")
 
     @model_validator(mode="after")
@@ -162,8 +164,10 @@ class Objective(Table):
         if self.terms is not None and not self.terms:
             raise ValueError("'terms' is empty")
         if not STATISTIC.match(self.statistic) or (self.statistic.startswith("p") and float(self.statistic[1:]) > 100):
-            raise ValueError(f"statistic = {self.statistic!r}: allowed: mean, median, max, min, std, or pNN "
-                             "with NN a percentile from 0 to 100 (p95)")
+            raise ValueError(
+                f"statistic = {self.statistic!r}: allowed: mean, median, max, min, std, or pNN "
+                "with NN a percentile from 0 to 100 (p95)"
+            )
         return self
 
     @property
@@ -204,24 +208,32 @@ class ScenarioSet(Table):
 class TuneOptions(Table):
     """What the search does: sampler, budget, batching, seed (shared by tuning and study files)."""
 
-    sampler: Sampler = Field("tpe", description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
-                                                          "pso (particle swarm, nevergrad; one objective) or random")
+    sampler: Sampler = Field(
+        "tpe",
+        description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
+        "pso (particle swarm, nevergrad; one objective) or random",
+    )
     batch: int = Field(8, ge=1, le=1024, description="candidates asked at once and evaluated as one batch, 1 to 1024")
-    population: int | None = Field(None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso "
-                                                                      "(default: the library's)")
+    population: int | None = Field(
+        None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso (default: the library's)"
+    )
     seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the sampler, 0 to 2^32 - 1")
     chunk: int = Field(16, ge=1, description="runs per Dask task, >= 1")
-    failure: Real = Field(DEFAULT_FAILURE, description="the value of a run that diverged, raised or has a "
-                                                       "non-finite metric")
+    failure: Real = Field(
+        DEFAULT_FAILURE, description="the value of a run that diverged, raised or has a non-finite metric"
+    )
     objectives: list[Objective] = Field(min_length=1, description="what is optimised (two or more: a Pareto front)")
-    monitors: list[Objective] = Field(default_factory=list, description="computed and recorded per candidate, "
-                                                                        "not optimised")
+    monitors: list[Objective] = Field(
+        default_factory=list, description="computed and recorded per candidate, not optimised"
+    )
 
     @model_validator(mode="after")
     def _sampler_fits(self):
         if self.sampler in SINGLE_OBJECTIVE_SAMPLERS and len(self.objectives) != 1:
-            raise ValueError(f"sampler = {self.sampler!r} optimises one objective; {len(self.objectives)} are "
-                             "given (use nsga2 or tpe for a Pareto front)")
+            raise ValueError(
+                f"sampler = {self.sampler!r} optimises one objective; {len(self.objectives)} are "
+                "given (use nsga2 or tpe for a Pareto front)"
+            )
         labels = [o.label for o in [*self.objectives, *self.monitors]]
         if len(set(labels)) != len(labels):
             raise ValueError(f"objectives and monitors need distinct names; got {labels}")
@@ -237,8 +249,9 @@ class TuneSection(TuneOptions):
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
     trials: int = Field(ge=1, le=1_000_000, description="candidates to evaluate in all, 1 to 1,000,000")
     parameters: list[Parameter] = Field(min_length=1, description="the parameters to tune")
-    scenarios: list[ScenarioSet] = Field(default_factory=list, description="the runs a candidate is scored on "
-                                                                           "(default: the base alone)")
+    scenarios: list[ScenarioSet] = Field(
+        default_factory=list, description="the runs a candidate is scored on (default: the base alone)"
+    )
 
     @model_validator(mode="after")
     def _distinct(self):
@@ -335,7 +348,12 @@ def digest(value) -> str:
 
 #: the statistics of :func:`statistic` other than the percentiles
 _REDUCTIONS: dict[str, Callable[[np.ndarray], Any]] = {
-    "mean": np.mean, "median": np.median, "max": np.max, "min": np.min, "std": np.std}
+    "mean": np.mean,
+    "median": np.median,
+    "max": np.max,
+    "min": np.min,
+    "std": np.std,
+}
 
 
 def statistic(values: np.ndarray, name: str) -> float:

@@ -13,8 +13,8 @@ study holds ``trials`` completed trials.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from .optimizers import Swarm, make_sampler, optuna_distributions
 from .problem import TuningProblem
@@ -53,19 +53,24 @@ def open_study(problem: TuningProblem, storage: str, resume: bool, sampler_seed:
     except Exception as exc:  # an unreachable database, a bad URL
         raise TuningError(f"storage {storage}: cannot be opened: {type(exc).__name__}: {exc}") from None
     if problem.name in names and not resume:
-        raise TuningError(f"storage {storage} already holds a tuning study named {problem.name!r}; continue it "
-                          "with --resume, or choose another --out or --storage")
-    study = optuna.create_study(storage=storage, study_name=problem.name, sampler=sampler,
-                                directions=problem.directions, load_if_exists=True)
+        raise TuningError(
+            f"storage {storage} already holds a tuning study named {problem.name!r}; continue it "
+            "with --resume, or choose another --out or --storage"
+        )
+    study = optuna.create_study(
+        storage=storage, study_name=problem.name, sampler=sampler, directions=problem.directions, load_if_exists=True
+    )
     stored = study.user_attrs.get(PROBLEM_ATTR)
     if stored is None:
         study.set_user_attr(PROBLEM_ATTR, problem.hash)
         study.set_user_attr("objectives", problem.objective_labels)
         study.set_user_attr("parameters", [p.key for p in problem.parameters])
     elif stored != problem.hash:
-        raise TuningError(f"storage {storage}: study {problem.name!r} was made for another problem (hash "
-                          f"{stored[:12]}, this one {problem.hash[:12]}: the runs, parameters, objectives or "
-                          "sampler differ); refusing to mix their trials. Use another --out or study name")
+        raise TuningError(
+            f"storage {storage}: study {problem.name!r} was made for another problem (hash "
+            f"{stored[:12]}, this one {problem.hash[:12]}: the runs, parameters, objectives or "
+            "sampler differ); refusing to mix their trials. Use another --out or study name"
+        )
     return study
 
 
@@ -90,9 +95,16 @@ def _fail_stale(study) -> int:
     return stale
 
 
-def run_tuning(problem: TuningProblem, storage: str, evaluator, trials: int, *, resume: bool = False,
-               on_start: Callable[[int, int], None] | None = None,
-               on_batch: Callable[[BatchReport], None] | None = None):
+def run_tuning(
+    problem: TuningProblem,
+    storage: str,
+    evaluator,
+    trials: int,
+    *,
+    resume: bool = False,
+    on_start: Callable[[int, int], None] | None = None,
+    on_batch: Callable[[BatchReport], None] | None = None,
+):
     """Tune ``problem`` until the study in ``storage`` holds ``trials`` completed trials.
 
     Parameters
@@ -125,8 +137,13 @@ def run_tuning(problem: TuningProblem, storage: str, evaluator, trials: int, *, 
     options = problem.options
     swarm = None
     if options.sampler == "pso":
-        swarm = Swarm(problem.parameters, options.seed, options.batch, options.population,
-                      maximize=problem.directions[0] == "maximize")
+        swarm = Swarm(
+            problem.parameters,
+            options.seed,
+            options.batch,
+            options.population,
+            maximize=problem.directions[0] == "maximize",
+        )
         swarm.restore(completed_trials(study))
     distributions = optuna_distributions(problem.parameters)
     done = len(completed_trials(study))
@@ -149,8 +166,10 @@ def run_tuning(problem: TuningProblem, storage: str, evaluator, trials: int, *, 
         per_trial = len(problem.runs)
         try:
             rows = evaluator.evaluate(runs, measure=problem.measure)
-            scored = [problem.scores(rows.iloc[j * per_trial:(j + 1) * per_trial].reset_index(drop=True))
-                      for j in range(len(asked))]
+            scored = [
+                problem.scores(rows.iloc[j * per_trial : (j + 1) * per_trial].reset_index(drop=True))
+                for j in range(len(asked))
+            ]
         except BaseException:
             for trial in asked:  # nothing of this batch is told: its trials are not counted
                 study.tell(trial, state=TrialState.FAIL)
@@ -192,7 +211,7 @@ def select_trial(study):
     values = values * signs
     low, high = values.min(axis=0), values.max(axis=0)
     scaled = (values - low) / np.where(high > low, high - low, 1.0)
-    distance = np.sqrt((scaled ** 2).sum(axis=1))
+    distance = np.sqrt((scaled**2).sum(axis=1))
     return front[int(np.argmin(distance))]
 
 
