@@ -30,14 +30,15 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..scenarios.loader import ScenarioError, _format_location
 
-DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
+Distribution = Literal["uniform", "normal", "loguniform", "choice"]
+DISTRIBUTIONS = get_args(Distribution)
 
 
 class CampaignError(ScenarioError):
@@ -97,8 +98,9 @@ class GridAxis(_Table):
             if self.num < 1:
                 raise ValueError(f"{self.key}: num = {self.num}: must be >= 1")
             if self.scale == "log" and not (self.start > 0 and self.stop > 0):
-                raise ValueError(f"{self.key}: scale = 'log' needs start > 0 and stop > 0, "
-                                 f"got {self.start} and {self.stop}")
+                raise ValueError(
+                    f"{self.key}: scale = 'log' needs start > 0 and stop > 0, got {self.start} and {self.stop}"
+                )
         if self.labels is not None and len(self.labels) != len(self.points()):
             raise ValueError(f"{self.key}: {len(self.labels)} labels for {len(self.points())} values")
         return self
@@ -107,8 +109,11 @@ class GridAxis(_Table):
         """The axis values, in order."""
         if self.values is not None:
             return list(self.values)
+        start, stop, num = self.start, self.stop, self.num
+        if start is None or stop is None or num is None:  # the validator requires all three without values
+            raise CampaignError(f"{self.key}: give 'values', or all of 'start', 'stop' and 'num'")
         space = np.geomspace if self.scale == "log" else np.linspace
-        return space(self.start, self.stop, self.num).tolist()
+        return space(start, stop, num).tolist()
 
     def column_values(self) -> list:
         """What the results column holds for each value: the value, or its label."""
@@ -130,7 +135,7 @@ class RandomAxis(_Table):
     """
 
     key: str = Field(min_length=1, description="a dotted scenario key")
-    distribution: Literal[DISTRIBUTIONS] = Field(description="uniform, normal, loguniform or choice")
+    distribution: Distribution = Field(description="uniform, normal, loguniform or choice")
     low: float | None = Field(None, description="lower bound (uniform, loguniform; normal: clip)")
     high: float | None = Field(None, description="upper bound (uniform, loguniform; normal: clip)")
     mean: float | None = Field(None, description="normal: the mean")
@@ -150,8 +155,10 @@ class RandomAxis(_Table):
         allowed, required = self._FIELDS[self.distribution]
         for name in ("low", "high", "mean", "std", "values", "weights"):
             if getattr(self, name) is not None and name not in allowed:
-                raise ValueError(f"{self.key}: '{name}' is not a parameter of a {self.distribution} draw "
-                                 f"(its parameters: {', '.join(sorted(allowed))})")
+                raise ValueError(
+                    f"{self.key}: '{name}' is not a parameter of a {self.distribution} draw "
+                    f"(its parameters: {', '.join(sorted(allowed))})"
+                )
         for name in sorted(required):
             if getattr(self, name) is None:
                 raise ValueError(f"{self.key}: a {self.distribution} draw needs '{name}'")
@@ -173,31 +180,57 @@ class RandomAxis(_Table):
                 raise ValueError(f"{self.key}: choice values must be numbers, strings or booleans of one type")
         return self
 
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of a uniform or loguniform draw (its validator requires both)."""
+        if self.low is None or self.high is None:
+            raise CampaignError(f"{self.key}: a {self.distribution} draw needs 'low' and 'high'")
+        return self.low, self.high
+
+    def mean_std(self) -> tuple[float, float]:
+        """``(mean, std)`` of a normal draw (its validator requires both)."""
+        if self.mean is None or self.std is None:
+            raise CampaignError(f"{self.key}: a {self.distribution} draw needs 'mean' and 'std'")
+        return self.mean, self.std
+
+    def choices(self) -> list[Any]:
+        """The ``values`` of a choice draw (its validator requires them)."""
+        if self.values is None:
+            raise CampaignError(f"{self.key}: a {self.distribution} draw needs 'values'")
+        return self.values
+
     def draw(self, rng: np.random.Generator):
         """One value from ``rng`` (a plain Python number or string)."""
         if self.distribution == "uniform":
-            return float(rng.uniform(self.low, self.high))
+            low, high = self.bounds()
+            return float(rng.uniform(low, high))
         if self.distribution == "loguniform":
-            return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
+            low, high = self.bounds()
+            return float(math.exp(rng.uniform(math.log(low), math.log(high))))
         if self.distribution == "normal":
-            value = float(rng.normal(self.mean, self.std))
-            return min(max(value, -math.inf if self.low is None else self.low),
-                       math.inf if self.high is None else self.high)
+            mean, std = self.mean_std()
+            value = float(rng.normal(mean, std))
+            return min(
+                max(value, -math.inf if self.low is None else self.low), math.inf if self.high is None else self.high
+            )
+        values = self.choices()
         p = None if self.weights is None else np.asarray(self.weights) / sum(self.weights)
-        value = self.values[int(rng.choice(len(self.values), p=p))]
-        return float(value) if _scalar_kind(self.values) == "float" else value
+        value = values[int(rng.choice(len(values), p=p))]
+        return float(value) if _scalar_kind(values) == "float" else value
 
     def representative(self):
         """A value a draw can take (the middle of its range), to check the key against the
         scenario up front; draws that make a run invalid become rows with their error."""
         if self.distribution == "choice":
-            return self.values[0]
+            return self.choices()[0]
         if self.distribution == "normal":
-            return min(max(self.mean, -math.inf if self.low is None else self.low),
-                       math.inf if self.high is None else self.high)
+            mean, _ = self.mean_std()
+            return min(
+                max(mean, -math.inf if self.low is None else self.low), math.inf if self.high is None else self.high
+            )
+        low, high = self.bounds()
         if self.distribution == "loguniform":
-            return math.sqrt(self.low * self.high)
-        return 0.5 * (self.low + self.high)
+            return math.sqrt(low * high)
+        return 0.5 * (low + high)
 
 
 class CampaignSection(_Table):
@@ -212,17 +245,25 @@ class CampaignSection(_Table):
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
     grid: list[GridAxis] = Field(default_factory=list, description="grid axes (their cross product)")
     random: list[RandomAxis] = Field(default_factory=list, description="axes drawn per run")
-    metric: str | None = Field(None, description="the metric that ranks the worst runs and fills the heat maps; "
-                                                 "default: the first output's rmse_after_fault (rmse without faults)")
+    metric: str | None = Field(
+        None,
+        description="the metric that ranks the worst runs and fills the heat maps; "
+        "default: the first output's rmse_after_fault (rmse without faults)",
+    )
 
     @model_validator(mode="after")
     def _distinct_keys(self):
         seen = {}
-        for where, key in ([("grid", a.key) for a in self.grid] + [("random", a.key) for a in self.random]
-                           + [("set", k) for k in self.set]):
+        for where, key in (
+            [("grid", a.key) for a in self.grid]
+            + [("random", a.key) for a in self.random]
+            + [("set", k) for k in self.set]
+        ):
             if key == "seed":
-                raise ValueError(f"campaign.{where}: key 'seed' is not allowed: every run's seed is derived "
-                                 "from campaign.seed and the run's index")
+                raise ValueError(
+                    f"campaign.{where}: key 'seed' is not allowed: every run's seed is derived "
+                    "from campaign.seed and the run's index"
+                )
             if key in seen:
                 raise ValueError(f"key {key!r} is given twice (in campaign.{seen[key]} and campaign.{where})")
             seen[key] = where
@@ -253,14 +294,19 @@ def _format_error(label: str, exc: ValidationError) -> str:
 
 
 def _model_at(loc: tuple) -> type[BaseModel] | None:
-    model: type[BaseModel] | None = CampaignFile
+    children: dict[tuple[type[BaseModel], str], type[BaseModel]] = {
+        (CampaignFile, "campaign"): CampaignSection,
+        (CampaignSection, "grid"): GridAxis,
+        (CampaignSection, "random"): RandomAxis,
+    }
+    model: type[BaseModel] = CampaignFile
     for part in loc:
         if isinstance(part, int):
             continue
-        model = {(CampaignFile, "campaign"): CampaignSection, (CampaignSection, "grid"): GridAxis,
-                 (CampaignSection, "random"): RandomAxis}.get((model, part))
-        if model is None:
+        child = children.get((model, part))
+        if child is None:
             return None
+        model = child
     return model
 
 

@@ -11,13 +11,17 @@ objective's statistic; a run that diverged, raised, or whose value is not finite
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
-from .spec import Objective, Parameter, TuneOptions, TuningError, digest, statistic
+from .spec import Direction, Objective, Parameter, TuneOptions, TuningError, digest, statistic
+
+#: how a metric without an output prefix combines the outputs' (or inputs') columns: ``across``
+_ACROSS: dict[str, Callable[..., np.ndarray]] = {"max": np.max, "mean": np.mean, "sum": np.sum}
 
 
 def available_metrics(scenario) -> set[str]:
@@ -49,12 +53,14 @@ def run_values(rows, objective: Objective, failure: float) -> np.ndarray:
     for term in objective.all_terms:
         columns = metric_columns(term.metric, rows.columns)
         if not columns:
-            raise TuningError(f"metric {term.metric!r}: not a metric of these runs; they have: "
-                              f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}")
+            raise TuningError(
+                f"metric {term.metric!r}: not a metric of these runs; they have: "
+                f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}"
+            )
         values = rows[columns].apply(lambda c: c.astype(float)).to_numpy(dtype=float)
-        combined = {"max": np.max, "mean": np.mean, "sum": np.sum}[objective.across](values, axis=1)
+        combined = _ACROSS[objective.across](values, axis=1)
         with np.errstate(all="ignore"):
-            total = total + term.weight * combined ** term.power
+            total = total + term.weight * combined**term.power
     completed = (rows["outcome"] == "completed").to_numpy()
     return np.where(completed & np.isfinite(total), total, failure)
 
@@ -111,7 +117,7 @@ class TuningProblem:
     identity_extra: dict = field(default_factory=dict)
 
     @property
-    def directions(self) -> list[str]:
+    def directions(self) -> list[Direction]:
         """``minimize`` or ``maximize`` per objective."""
         return [o.direction for o in self.options.objectives]
 
@@ -123,9 +129,14 @@ class TuningProblem:
     def identity(self) -> dict:
         """Everything a trial's value depends on (not the number of trials): a resumed tuning run
         must match it."""
-        return {"runs": self.runs, "parameters": [p.model_dump(mode="json") for p in self.parameters],
-                "options": self.options.model_dump(mode="json"), "modules": list(self.modules),
-                "measure": getattr(self.measure, "__qualname__", None), **self.identity_extra}
+        return {
+            "runs": self.runs,
+            "parameters": [p.model_dump(mode="json") for p in self.parameters],
+            "options": self.options.model_dump(mode="json"),
+            "modules": list(self.modules),
+            "measure": getattr(self.measure, "__qualname__", None),
+            **self.identity_extra,
+        }
 
     @property
     def hash(self) -> str:
@@ -165,8 +176,10 @@ class TuningProblem:
                 for term in objective.all_terms:
                     if not metric_columns(term.metric, names):
                         suffixes = sorted({n.split(".", 1)[1] for n in names})
-                        raise TuningError(f"{label}: objective {objective.label!r}: metric {term.metric!r} is not "
-                                          f"reported by this run; it reports {', '.join(sorted(names))} "
-                                          f"(or without prefix: {', '.join(suffixes)})")
+                        raise TuningError(
+                            f"{label}: objective {objective.label!r}: metric {term.metric!r} is not "
+                            f"reported by this run; it reports {', '.join(sorted(names))} "
+                            f"(or without prefix: {', '.join(suffixes)})"
+                        )
         if not self.runs:
             raise TuningError(f"{self.name}: no training runs")

@@ -39,8 +39,9 @@ import hashlib
 import json
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -48,7 +49,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ..campaigns.spec import CampaignError
 from ..config_types import Real
 
-SAMPLERS = ("tpe", "cmaes", "nsga2", "pso", "random")
+Sampler = Literal["tpe", "cmaes", "nsga2", "pso", "random"]
+SAMPLERS = get_args(Sampler)
+Direction = Literal["minimize", "maximize"]
 SINGLE_OBJECTIVE_SAMPLERS = ("cmaes", "pso")
 STATISTIC = re.compile(r"^(mean|median|max|min|std|p(\d{1,2}(\.\d+)?))$")
 DEFAULT_FAILURE = 1e6
@@ -95,26 +98,42 @@ class Parameter(Table):
             raise ValueError(f"{self.key}: an int parameter needs integer bounds, got {self.low:g} and {self.high:g}")
         return self
 
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of a float or int parameter (its validator requires both)."""
+        if self.low is None or self.high is None:
+            raise TuningError(f"{self.key}: a {self.type} parameter needs 'low' and 'high'")
+        return self.low, self.high
+
+    def choices(self) -> list[Any]:
+        """The ``values`` of a choice parameter (its validator requires them)."""
+        if self.values is None:
+            raise TuningError(f"{self.key}: a choice needs a non-empty 'values'")
+        return self.values
+
     def from_unit(self, u: float):
         """The value at ``u`` in [0, 1] of the search space (linear, or logarithmic with ``log``)."""
         u = min(max(float(u), 0.0), 1.0)
         if self.type == "choice":
-            return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
+            values = self.choices()
+            return values[min(int(u * len(values)), len(values) - 1)]
+        low, high = self.bounds()
         if self.log:
-            value = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
+            value = math.exp(math.log(low) + u * (math.log(high) - math.log(low)))
         else:
-            value = self.low + u * (self.high - self.low)
+            value = low + u * (high - low)
         if self.type == "int":
-            return int(min(max(round(value), self.low), self.high))
-        return min(max(value, self.low), self.high)
+            return int(min(max(round(value), low), high))
+        return min(max(value, low), high)
 
     def to_unit(self, value) -> float:
         """The inverse of :meth:`from_unit` (a choice maps to the middle of its interval)."""
         if self.type == "choice":
-            return (self.values.index(value) + 0.5) / len(self.values)
+            values = self.choices()
+            return (values.index(value) + 0.5) / len(values)
+        low, high = self.bounds()
         if self.log:
-            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
-        return (value - self.low) / (self.high - self.low)
+            return (math.log(value) - math.log(low)) / (math.log(high) - math.log(low))
+        return (value - low) / (high - low)
 
 
 class Term(Table):
@@ -132,9 +151,11 @@ class Objective(Table):
     metric: str | None = Field(None, description="a metric: y1.rmse (one column) or rmse (over outputs, see across)")
     terms: list[Term] | None = Field(None, description="or a weighted sum of metrics, weight * metric^power")
     statistic: str = Field("mean", description="over the runs: mean, median, max, min, std or pNN (a percentile)")
-    across: Literal["max", "mean", "sum"] = Field("max", description="how a metric without an output prefix combines "
-                                                                     "the outputs (or inputs): the worst, mean or sum")
-    direction: Literal["minimize", "maximize"] = Field("minimize", description="minimize or maximize")
+    across: Literal["max", "mean", "sum"] = Field(
+        "max",
+        description="how a metric without an output prefix combines the outputs (or inputs): the worst, mean or sum",
+    )
+    direction: Direction = Field("minimize", description="minimize or maximize")
 
     @model_validator(mode="after")
     def _one_way(self):
@@ -143,8 +164,10 @@ class Objective(Table):
         if self.terms is not None and not self.terms:
             raise ValueError("'terms' is empty")
         if not STATISTIC.match(self.statistic) or (self.statistic.startswith("p") and float(self.statistic[1:]) > 100):
-            raise ValueError(f"statistic = {self.statistic!r}: allowed: mean, median, max, min, std, or pNN "
-                             "with NN a percentile from 0 to 100 (p95)")
+            raise ValueError(
+                f"statistic = {self.statistic!r}: allowed: mean, median, max, min, std, or pNN "
+                "with NN a percentile from 0 to 100 (p95)"
+            )
         return self
 
     @property
@@ -185,24 +208,32 @@ class ScenarioSet(Table):
 class TuneOptions(Table):
     """What the search does: sampler, budget, batching, seed (shared by tuning and study files)."""
 
-    sampler: Literal[SAMPLERS] = Field("tpe", description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
-                                                          "pso (particle swarm, nevergrad; one objective) or random")
+    sampler: Sampler = Field(
+        "tpe",
+        description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
+        "pso (particle swarm, nevergrad; one objective) or random",
+    )
     batch: int = Field(8, ge=1, le=1024, description="candidates asked at once and evaluated as one batch, 1 to 1024")
-    population: int | None = Field(None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso "
-                                                                      "(default: the library's)")
+    population: int | None = Field(
+        None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso (default: the library's)"
+    )
     seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the sampler, 0 to 2^32 - 1")
     chunk: int = Field(16, ge=1, description="runs per Dask task, >= 1")
-    failure: Real = Field(DEFAULT_FAILURE, description="the value of a run that diverged, raised or has a "
-                                                       "non-finite metric")
+    failure: Real = Field(
+        DEFAULT_FAILURE, description="the value of a run that diverged, raised or has a non-finite metric"
+    )
     objectives: list[Objective] = Field(min_length=1, description="what is optimised (two or more: a Pareto front)")
-    monitors: list[Objective] = Field(default_factory=list, description="computed and recorded per candidate, "
-                                                                        "not optimised")
+    monitors: list[Objective] = Field(
+        default_factory=list, description="computed and recorded per candidate, not optimised"
+    )
 
     @model_validator(mode="after")
     def _sampler_fits(self):
         if self.sampler in SINGLE_OBJECTIVE_SAMPLERS and len(self.objectives) != 1:
-            raise ValueError(f"sampler = {self.sampler!r} optimises one objective; {len(self.objectives)} are "
-                             "given (use nsga2 or tpe for a Pareto front)")
+            raise ValueError(
+                f"sampler = {self.sampler!r} optimises one objective; {len(self.objectives)} are "
+                "given (use nsga2 or tpe for a Pareto front)"
+            )
         labels = [o.label for o in [*self.objectives, *self.monitors]]
         if len(set(labels)) != len(labels):
             raise ValueError(f"objectives and monitors need distinct names; got {labels}")
@@ -218,8 +249,9 @@ class TuneSection(TuneOptions):
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
     trials: int = Field(ge=1, le=1_000_000, description="candidates to evaluate in all, 1 to 1,000,000")
     parameters: list[Parameter] = Field(min_length=1, description="the parameters to tune")
-    scenarios: list[ScenarioSet] = Field(default_factory=list, description="the runs a candidate is scored on "
-                                                                           "(default: the base alone)")
+    scenarios: list[ScenarioSet] = Field(
+        default_factory=list, description="the runs a candidate is scored on (default: the base alone)"
+    )
 
     @model_validator(mode="after")
     def _distinct(self):
@@ -266,7 +298,7 @@ def format_errors(label: str, exc: ValidationError, root: type[BaseModel]) -> st
         where = _format_location(loc)
         msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
-            model = root
+            model: type[BaseModel] | None = root
             for part in loc[:-1]:
                 model = _field_model(model, part)
             allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
@@ -314,8 +346,18 @@ def digest(value) -> str:
     return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
 
 
+#: the statistics of :func:`statistic` other than the percentiles
+_REDUCTIONS: dict[str, Callable[[np.ndarray], Any]] = {
+    "mean": np.mean,
+    "median": np.median,
+    "max": np.max,
+    "min": np.min,
+    "std": np.std,
+}
+
+
 def statistic(values: np.ndarray, name: str) -> float:
     """``name`` (mean, median, max, min, std, pNN) of ``values``."""
     if name.startswith("p"):
         return float(np.percentile(values, float(name[1:])))
-    return float({"mean": np.mean, "median": np.median, "max": np.max, "min": np.min, "std": np.std}[name](values))
+    return float(_REDUCTIONS[name](values))
