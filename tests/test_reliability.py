@@ -102,7 +102,10 @@ def test_1_physical_parameters_are_validated(tmp_path, key):
 # 2. atomic outputs
 # ---------------------------------------------------------------------------------------------
 
-FUZZYFTC = [sys.executable, "-c", "import sys; from fuzzyftc.cli import main; print('ready', flush=True); main()"]
+# Ctrl-C as in a terminal: a test runner's worker process (pytest-xdist) may start its children with
+# SIGINT ignored, which Python then keeps, as a shell's background jobs do
+FUZZYFTC = [sys.executable, "-c", "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "from fuzzyftc.cli import main; print('ready', flush=True); main()"]
 
 
 def snapshot(folder: Path) -> dict:
