@@ -304,6 +304,9 @@ def test_a_long_run_shows_progress_and_can_be_cancelled(browser, explorer_url):
         page.wait_for_timeout(100)
     page.locator(".explore-cancel button").click()
     page.locator(".explore-status").get_by_text("B (pid): cancelled at t =").wait_for(timeout=20_000)
+    # the cancelled run's samples follow the status (on a loaded machine, a moment later)
+    page.wait_for_function("() => { const d = Bokeh.documents[Bokeh.documents.length - 1];"
+                           " return d.get_model_by_name('trace-B').data.t.length > 0; }", timeout=20_000)
     t = driver.source_column(page, "trace-B", "t")  # (run A, DAFFTTC on Table 6's drift, diverges at 92 s)
     assert 100 < t[-1] < 20000
     page.close()

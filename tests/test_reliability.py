@@ -217,7 +217,10 @@ def test_3_memory_is_estimated_before_allocating(tmp_path, monkeypatch):
 
 
 def test_3_a_compiled_run_honours_ctrl_c(tmp_path):
-    # a run of ~10 s of compiled loop; Ctrl-C must end it long before
+    # a run of ~10 s of compiled loop; Ctrl-C must end it long before. The loop is compiled first
+    # (a shorter run), so that the signal reaches the loop, not the compiler of a fresh clone
+    assert invoke("run", "paper-case1", "--set", "controller.kind=pid", "--set", "sim.T=1", "--set",
+                  "disturbance.kind=none", "--no-trajectory", "--out", tmp_path / "warm").exit_code == 0
     process = subprocess.Popen(FUZZYFTC + ["run", "paper-case1", "--set", "controller.kind=pid", "--set", "sim.T=200000",
                                            "--set", "disturbance.kind=none", "--no-trajectory", "--out", str(tmp_path / "o")],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
