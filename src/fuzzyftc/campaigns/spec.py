@@ -28,14 +28,13 @@ scenario itself (:func:`fuzzyftc.campaigns.plan.CampaignPlan.check`).
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..scenarios.loader import ScenarioError, _format_location
+from ..scenarios.loader import ScenarioError, format_validation_errors, parse_toml, read_text_file
 
 Distribution = Literal["uniform", "normal", "loguniform", "choice"]
 DISTRIBUTIONS = get_args(Distribution)
@@ -274,48 +273,12 @@ class CampaignFile(_Table):
     campaign: CampaignSection
 
 
-def _format_error(label: str, exc: ValidationError) -> str:
-    lines = []
-    for err in exc.errors(include_url=False):
-        loc = tuple(err["loc"])
-        where = _format_location(loc)
-        msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
-            model = _model_at(loc[:-1])
-            allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
-            lines.append(f"{label}: unknown key {where!r}{allowed}")
-        elif err["type"] == "missing":
-            lines.append(f"{label}: {where}: required key missing")
-        elif isinstance(err.get("input"), dict) or not loc:
-            lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
-        else:
-            lines.append(f"{label}: {where} = {err.get('input')!r}: {msg}")
-    return "\n".join(lines)
-
-
-def _model_at(loc: tuple) -> type[BaseModel] | None:
-    children: dict[tuple[type[BaseModel], str], type[BaseModel]] = {
-        (CampaignFile, "campaign"): CampaignSection,
-        (CampaignSection, "grid"): GridAxis,
-        (CampaignSection, "random"): RandomAxis,
-    }
-    model: type[BaseModel] = CampaignFile
-    for part in loc:
-        if isinstance(part, int):
-            continue
-        child = children.get((model, part))
-        if child is None:
-            return None
-        model = child
-    return model
-
-
 def parse_campaign(raw: dict, label: str = "campaign") -> CampaignSection:
     """Validate a campaign given as a mapping (as read from TOML)."""
     try:
         return CampaignFile.model_validate(raw).campaign
     except ValidationError as exc:
-        raise CampaignError(_format_error(label, exc)) from None
+        raise CampaignError(format_validation_errors(label, exc, CampaignFile)) from None
 
 
 def read_campaign(path: str | Path) -> tuple[CampaignSection, Path]:
@@ -323,8 +286,10 @@ def read_campaign(path: str | Path) -> tuple[CampaignSection, Path]:
     path = Path(path)
     if not path.is_file():
         raise CampaignError(f"{path}: no such campaign file")
-    try:
-        raw = tomllib.loads(path.read_text("utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(f"{path}: TOML syntax error: {exc}") from None
+    try:  # the scenarios' reading: encoding, syntax and nesting refused in one line
+        raw = parse_toml(read_text_file(path, "campaign"), str(path))
+    except CampaignError:
+        raise
+    except ScenarioError as exc:
+        raise CampaignError(str(exc)) from None
     return parse_campaign(raw, str(path)), path.parent

@@ -341,3 +341,43 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
 def dump_scenario(scenario: Scenario) -> str:
     """The fully resolved scenario as TOML; loading it back reruns to the identical result."""
     return tomli_w.dumps(scenario_to_dict(scenario))
+
+
+# -- errors naming the key, for the other files' models -------------------------------------------
+def _field_model(model: type[BaseModel] | None, part) -> type[BaseModel] | None:
+    """The model of field ``part`` of ``model`` (through ``list[...]`` and ``... | None``)."""
+    if model is None or isinstance(part, int):
+        return model
+    field = model.model_fields.get(part)
+    if field is None:
+        return None
+    stack = [field.annotation]
+    while stack:
+        annotation = stack.pop()
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            return annotation
+        stack.extend(getattr(annotation, "__args__", ()))
+    return None
+
+
+def format_validation_errors(label: str, exc: ValidationError, root: type[BaseModel]) -> str:
+    """One line per problem of validating ``root`` (a campaign, tuning or study file), naming the
+    key, the value and what is allowed."""
+    lines = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        where = _format_location(loc)
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            model: type[BaseModel] | None = root
+            for part in loc[:-1]:
+                model = _field_model(model, part)
+            allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
+            lines.append(f"{label}: unknown key {where!r}{allowed}")
+        elif err["type"] == "missing":
+            lines.append(f"{label}: {where}: required key missing")
+        elif not loc or isinstance(err.get("input"), dict):
+            lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
+        else:
+            lines.append(f"{label}: {where} = {_clip_value(err.get('input'))}: {msg}")
+    return "\n".join(lines)

@@ -275,9 +275,18 @@ def closed_loop(dynamics, plant_arrays, controller, loop, Z0, logs, metrics, sta
     n = 0
     for i in range(q):
         n += plant.orders[i]
-    size = Z0.shape[0]
     # state, stage buffers and work arrays, allocated once per run
-    work = Work(
+    work = new_work(Z0, n, q, plant.orders.max(), loop.actuator.target.shape[0], loop.sensor.target.shape[0])
+    # the work arrays stay alive until the time loop returns: its unmanaged views are safe
+    return time_loop(plant, controller, loop, work, logs, metrics, status)
+
+
+@numba.njit(cache=True, inline="always")
+def new_work(Z0, n, q, max_order, actuator_faults, sensor_faults):
+    """One run's :class:`~fuzzyftc.simulation.structures.Work`: the state ``Z0`` copied twice (state
+    and stage), the stage rates and every work array of the loop, zeroed; fault latches NaN."""
+    size = Z0.shape[0]
+    return Work(
         Z=Z0.copy(),
         Zs=Z0.copy(),
         dZ=np.zeros((4, size)),
@@ -288,18 +297,16 @@ def closed_loop(dynamics, plant_arrays, controller, loop, Z0, logs, metrics, sta
         rho=np.zeros(q),
         ubar=np.zeros(q),
         uf=np.zeros(q),
-        yd=np.zeros((q, plant.orders.max() + 1)),
+        yd=np.zeros((q, max_order + 1)),
         e_true=np.zeros(q),
         x_buffer=np.zeros(n),
         f_buffer=np.zeros(q),
         variables=np.zeros(1 + n + q),
         stack=np.zeros(MAX_STACK),
-        actuator_latch=np.full((loop.actuator.target.shape[0], q), np.nan),
-        sensor_latch=np.full(loop.sensor.target.shape[0], np.nan),
+        actuator_latch=np.full((actuator_faults, q), np.nan),
+        sensor_latch=np.full(sensor_faults, np.nan),
         same_reference=np.zeros(q, dtype=np.bool_),
     )
-    # the work arrays stay alive until the time loop returns: its unmanaged views are safe
-    return time_loop(plant, controller, loop, work, logs, metrics, status)
 
 
 def time_loop(plant, controller, loop, work, logs, metrics, status):

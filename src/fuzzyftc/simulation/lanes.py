@@ -49,7 +49,6 @@ from .structures import (
     PROGRESS,
     STATUS_EVERY,
     STATUS_SIZE,
-    Work,
 )
 
 RK4_NODES = one_run.RK4_NODES
@@ -95,32 +94,6 @@ def stack(items):
     if isinstance(first, np.ndarray):
         return np.ascontiguousarray(np.stack(items))
     return np.array(items)
-
-
-def lane_work(Z0, n, q, max_order, actuator_faults, sensor_faults):
-    """One run's :class:`~fuzzyftc.simulation.structures.Work`, as :func:`closed_loop` allocates it."""
-    size = Z0.shape[0]
-    return Work(
-        Z=Z0.copy(),
-        Zs=Z0.copy(),
-        dZ=np.zeros((4, size)),
-        z=np.zeros(n),
-        u=np.zeros(q),
-        us=np.zeros(q),
-        ua=np.zeros(q),
-        rho=np.zeros(q),
-        ubar=np.zeros(q),
-        uf=np.zeros(q),
-        yd=np.zeros((q, max_order + 1)),
-        e_true=np.zeros(q),
-        x_buffer=np.zeros(n),
-        f_buffer=np.zeros(q),
-        variables=np.zeros(1 + n + q),
-        stack=np.zeros(one_run.MAX_STACK),
-        actuator_latch=np.full((actuator_faults, q), np.nan),
-        sensor_latch=np.full(sensor_faults, np.nan),
-        same_reference=np.zeros(q, dtype=np.bool_),
-    )
 
 
 class LanesControl:
@@ -351,7 +324,7 @@ def run_lanes(compiled_runs, control: LanesControl):
             )
         )
         works.append(
-            lane_work(
+            one_run.new_work(
                 compiled.Z0,
                 plant.n_states,
                 plant.q,

@@ -271,47 +271,6 @@ class TuneFile(Table):
     tune: TuneSection
 
 
-# -- errors naming the key -------------------------------------------------------------------------
-def _field_model(model: type[BaseModel] | None, part) -> type[BaseModel] | None:
-    """The model of field ``part`` of ``model`` (through ``list[...]`` and ``... | None``)."""
-    if model is None or isinstance(part, int):
-        return model
-    field = model.model_fields.get(part)
-    if field is None:
-        return None
-    stack = [field.annotation]
-    while stack:
-        annotation = stack.pop()
-        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-            return annotation
-        stack.extend(getattr(annotation, "__args__", ()))
-    return None
-
-
-def format_errors(label: str, exc: ValidationError, root: type[BaseModel]) -> str:
-    """One line per problem, naming the key, the value and what is allowed."""
-    from ..scenarios.loader import _clip_value, _format_location
-
-    lines = []
-    for err in exc.errors(include_url=False):
-        loc = tuple(err["loc"])
-        where = _format_location(loc)
-        msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
-            model: type[BaseModel] | None = root
-            for part in loc[:-1]:
-                model = _field_model(model, part)
-            allowed = f"; allowed here: {', '.join(model.model_fields)}" if model else ""
-            lines.append(f"{label}: unknown key {where!r}{allowed}")
-        elif err["type"] == "missing":
-            lines.append(f"{label}: {where}: required key missing")
-        elif not loc or isinstance(err.get("input"), dict):
-            lines.append(f"{label}: {(where + ': ') if where else ''}{msg}")
-        else:
-            lines.append(f"{label}: {where} = {_clip_value(err.get('input'))}: {msg}")
-    return "\n".join(lines)
-
-
 def read_toml_file(path: str | Path, what: str) -> dict:
     """The mapping of a TOML file, or a one-line :class:`TuningError`."""
     from ..scenarios import ScenarioError
@@ -329,10 +288,12 @@ def read_toml_file(path: str | Path, what: str) -> dict:
 
 
 def validate(model: type[BaseModel], raw: dict, label: str):
+    from ..scenarios.loader import format_validation_errors
+
     try:
         return model.model_validate(raw)
     except ValidationError as exc:
-        raise TuningError(format_errors(label, exc, model)) from None
+        raise TuningError(format_validation_errors(label, exc, model)) from None
 
 
 def read_tune_file(path: str | Path) -> tuple[TuneSection, Path]:
