@@ -298,8 +298,10 @@ def test_a_long_run_shows_progress_and_can_be_cancelled(browser, explorer_url):
     progress = page.locator("progress.explore-progress")
     progress.wait_for(state="visible", timeout=20_000)
     page.locator(".explore-status").get_by_text("running").wait_for(timeout=10_000)
-    for _ in range(200):  # until the loop has computed some samples (drawing the noise comes first)
-        if float(progress.get_attribute("value") or 0) > 0:
+    # the bar is the mean over the runs (of 1000); above 510, run B has done more than 2 % (400 s),
+    # whatever run A did (it diverges at 92 s): B has samples when it is cancelled
+    for _ in range(200):
+        if float(progress.get_attribute("value") or 0) > 510:
             break
         page.wait_for_timeout(100)
     page.locator(".explore-cancel button").click()
