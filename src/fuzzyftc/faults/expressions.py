@@ -225,6 +225,71 @@ def compile_expression(source, variables: dict[str, int], indexed: dict[str, tup
 
 
 # error_model="numpy": 1/0 gives inf (caught by the engine as a divergence), not an exception
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def apply_binary(op, a, b):
+    """The binary op code ``op`` (``ADD`` ... ``POW``, or a function from ``BINARY_BASE``) on ``a, b``.
+
+    Shared by the interpreter and the compiled expressions (:mod:`fuzzyftc.faults.compiled`), which
+    call it with a constant ``op``: one definition of each operation, the same bits in both."""
+    if op == ADD:
+        return a + b
+    if op == SUB:
+        return a - b
+    if op == MUL:
+        return a * b
+    if op == DIV:
+        return a / b
+    if op == POW:
+        return a**b
+    if op == BINARY_BASE:
+        return math.atan2(a, b)
+    if op == BINARY_BASE + 1:
+        return min(a, b)
+    if op == BINARY_BASE + 2:
+        return max(a, b)
+    return math.hypot(a, b)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def apply_unary(f, a):
+    """The function ``f = op - UNARY_BASE`` of ``FUNCTIONS`` on ``a`` (see :func:`apply_binary`)."""
+    if f == 0:
+        return math.sin(a)
+    if f == 1:
+        return math.cos(a)
+    if f == 2:
+        return math.tan(a)
+    if f == 3:
+        return math.asin(a)
+    if f == 4:
+        return math.acos(a)
+    if f == 5:
+        return math.atan(a)
+    if f == 6:
+        return math.sinh(a)
+    if f == 7:
+        return math.cosh(a)
+    if f == 8:
+        return math.tanh(a)
+    if f == 9:
+        return math.exp(a)
+    if f == 10:
+        return math.log(a)
+    if f == 11:
+        return math.log10(a)
+    if f == 12:
+        return math.sqrt(a)
+    if f == 13:
+        return abs(a)
+    if f == 14:
+        return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+    if f == 15:
+        return float(math.floor(a))
+    if f == 16:
+        return float(math.ceil(a))
+    return 1.0 if a >= 0.0 else 0.0
+
+
 @numba.njit(cache=True, error_model="numpy")
 def evaluate_program(ops, args, start, stop, variables, stack):
     """Run the postfix program ``ops[start:stop]`` on ``variables``; returns its value."""
@@ -240,68 +305,10 @@ def evaluate_program(ops, args, start, stop, variables, stack):
         elif op == NEG:
             stack[sp - 1] = -stack[sp - 1]
         elif op < UNARY_BASE or op >= BINARY_BASE:
-            b = stack[sp - 1]
-            a = stack[sp - 2]
             sp -= 1
-            if op == ADD:
-                r = a + b
-            elif op == SUB:
-                r = a - b
-            elif op == MUL:
-                r = a * b
-            elif op == DIV:
-                r = a / b
-            elif op == POW:
-                r = a**b
-            elif op == BINARY_BASE:
-                r = math.atan2(a, b)
-            elif op == BINARY_BASE + 1:
-                r = min(a, b)
-            elif op == BINARY_BASE + 2:
-                r = max(a, b)
-            else:
-                r = math.hypot(a, b)
-            stack[sp - 1] = r
+            stack[sp - 1] = apply_binary(op, stack[sp - 1], stack[sp])
         else:
-            a = stack[sp - 1]
-            f = op - UNARY_BASE
-            if f == 0:
-                r = math.sin(a)
-            elif f == 1:
-                r = math.cos(a)
-            elif f == 2:
-                r = math.tan(a)
-            elif f == 3:
-                r = math.asin(a)
-            elif f == 4:
-                r = math.acos(a)
-            elif f == 5:
-                r = math.atan(a)
-            elif f == 6:
-                r = math.sinh(a)
-            elif f == 7:
-                r = math.cosh(a)
-            elif f == 8:
-                r = math.tanh(a)
-            elif f == 9:
-                r = math.exp(a)
-            elif f == 10:
-                r = math.log(a)
-            elif f == 11:
-                r = math.log10(a)
-            elif f == 12:
-                r = math.sqrt(a)
-            elif f == 13:
-                r = abs(a)
-            elif f == 14:
-                r = 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
-            elif f == 15:
-                r = math.floor(a)
-            elif f == 16:
-                r = math.ceil(a)
-            else:
-                r = 1.0 if a >= 0.0 else 0.0
-            stack[sp - 1] = r
+            stack[sp - 1] = apply_unary(op - UNARY_BASE, stack[sp - 1])
     return stack[0]
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from ..controllers import Controller, get_controller
 from ..controllers.base import is_builtin
 from ..faults.actuator import ALL_TARGETS, ActuatorFault, pack_actuator_faults
+from ..faults.compiled import EXPRESSION_MODES, ExpressionMode, evaluator_for
 from ..faults.disturbance import gaussian_samples
 from ..faults.expressions import ProgramTable, compile_expression
 from ..faults.sensor import SensorFault, pack_sensor_faults
@@ -285,8 +286,14 @@ def allocate_logs(rows: int, n: int, q: int, n_signals: int) -> Logs:
 Keep = Literal["full", "decimated", "metrics"]
 
 
-def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunControl | None = None):
-    """Run a compiled scenario; ``log_every = 0`` keeps metrics only (a :class:`RunSummary`)."""
+def run_compiled(
+    compiled: CompiledScenario,
+    log_every: int = 1,
+    control: RunControl | None = None,
+    expressions: ExpressionMode = "auto",
+):
+    """Run a compiled scenario; ``log_every = 0`` keeps metrics only (a :class:`RunSummary`);
+    ``expressions``: how the fault expressions are evaluated (:func:`check_expressions`)."""
     plant, controller = compiled.plant, compiled.controller
     rows = compiled.steps // log_every + 1 if log_every else 0
     logs = allocate_logs(rows, plant.n_states, plant.q, len(controller.signals))
@@ -309,8 +316,9 @@ def run_compiled(compiled: CompiledScenario, log_every: int = 1, control: RunCon
         compiled.controller_data = controller.pack(scenario.controller, scenario, plant)
     compiled.runs += 1
     data = compiled.controller_data
+    evaluate = evaluator_for(loop.programs, expressions)
     n_valid = int(
-        kernel(plant.compiled_dynamics, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status)
+        kernel(plant.compiled_dynamics, evaluate, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status)
     )
     if log_every:
         finals = _final_states(compiled, final_states)
@@ -451,7 +459,17 @@ def _wait_interruptibly(thread: threading.Thread, controls) -> None:
         raise
 
 
-def simulate(scenario: Scenario, control: RunControl | None = None) -> SimulationResult:
+def check_expressions(expressions) -> None:
+    """Refuse an ``expressions`` option that is not one of ``EXPRESSION_MODES``."""
+    from ..scenarios import ScenarioError
+
+    if not (isinstance(expressions, str) and expressions in EXPRESSION_MODES):
+        raise ScenarioError(f"expressions = {expressions!r}: allowed: {', '.join(map(repr, EXPRESSION_MODES))}")
+
+
+def simulate(
+    scenario: Scenario, control: RunControl | None = None, expressions: ExpressionMode = "auto"
+) -> SimulationResult:
     """Run one closed-loop simulation of ``scenario``.
 
     Parameters
@@ -460,6 +478,10 @@ def simulate(scenario: Scenario, control: RunControl | None = None) -> Simulatio
         From :func:`fuzzyftc.load_scenario` (validated and resolved).
     control : RunControl, optional
         To watch the run's progress or cancel it from another thread.
+    expressions : {"auto", "compiled", "interpreted"}
+        How the loop evaluates the fault expressions (:mod:`fuzzyftc.faults.compiled`): by the
+        interpreter, compiled to machine code for their structure, or ``"auto"``: compiled once
+        this process has run the structure ``AUTO_AFTER`` times. The results are the same bits.
 
     Returns
     -------
@@ -476,16 +498,17 @@ def simulate(scenario: Scenario, control: RunControl | None = None) -> Simulatio
         Ctrl-C stops the compiled loop within a fraction of a second.
     """
     _check_scenario(scenario, "simulate")
+    check_expressions(expressions)
     check_memory(scenario, 1)
     control = control or RunControl()
     compiled = compile_scenario(scenario)
     if threading.current_thread() is not threading.main_thread():
-        return run_compiled(compiled, 1, control)
+        return run_compiled(compiled, 1, control, expressions)
     results = []
 
     def work():
         _block_interrupts_in_this_thread()
-        results.append(run_compiled(compiled, 1, control))
+        results.append(run_compiled(compiled, 1, control, expressions))
 
     thread = threading.Thread(target=work, daemon=True)
     thread.start()
@@ -502,6 +525,7 @@ def simulate_batch(
     workers: int | None = None,
     progress: bool | Callable[[int], None] = False,
     lanes: bool = False,
+    expressions: ExpressionMode = "auto",
 ) -> list:
     """Run many scenarios in parallel on a pool of threads.
 
@@ -529,6 +553,9 @@ def simulate_batch(
         (:mod:`fuzzyftc.simulation.lanes`: DAFFTTC with a shared basis in continuous mode; other
         runs go one by one). Off by default: on this project's machine it is about half as fast
         as one run per call (docs/performance.md says why); the results are the same bits.
+    expressions : {"auto", "compiled", "interpreted"}
+        How the fault expressions are evaluated, as in :func:`simulate`: with ``"auto"`` a batch
+        whose runs share their expressions' structure (any numbers) compiles them once.
 
     Returns
     -------
@@ -548,6 +575,7 @@ def simulate_batch(
         raise ScenarioError(f"progress = {progress!r}: must be True, False or a callable")
     if not isinstance(lanes, bool):
         raise ScenarioError(f"lanes = {lanes!r}: must be True or False")
+    check_expressions(expressions)
     if isinstance(scenarios, (str, bytes)) or not isinstance(scenarios, Iterable):
         raise ScenarioError(f"scenarios: expected a sequence of Scenario, got {type(scenarios).__name__}")
     log_every = {"full": 1, "decimated": decimate, "metrics": 0}[keep]
@@ -566,7 +594,7 @@ def simulate_batch(
         control = RunControl()
         controls.add(control)
         try:
-            return run_compiled(compiled, log_every, control)
+            return run_compiled(compiled, log_every, control, expressions)
         finally:
             controls.discard(control)
 
@@ -574,7 +602,7 @@ def simulate_batch(
         control = LanesControl()
         controls.add(control)
         try:
-            rows = run_lanes(group, control)
+            rows = run_lanes(group, control, expressions)
         finally:
             controls.discard(control)
         return [summarise(compiled, *row) for compiled, row in zip(group, rows)]

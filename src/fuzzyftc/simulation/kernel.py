@@ -60,7 +60,7 @@ import numba
 import numpy as np
 
 from ..controllers.base import controller_advance, controller_log, controller_output
-from ..faults.expressions import MAX_STACK, evaluate_program
+from ..faults.expressions import MAX_STACK
 from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
 from ..filters.butterworth import filter_rates
 from ..metrics import accumulate
@@ -150,12 +150,13 @@ def _limit(u, limit, us):
 
 @numba.njit(cache=True, inline="always")
 def _apply_actuator_faults(
-    t, t_step, Zs, n, u, faults, programs, actuator_latch, latch_now, variables, stack, rho, ubar, ua
+    t, t_step, Zs, n, u, faults, expressions, programs, actuator_latch, latch_now, variables, stack, rho, ubar, ua
 ):
     """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition).
 
     Windows are tested at the step's start ``t_step`` (see :func:`_measure`); the expressions are
-    evaluated at the stage time ``t`` and true state ``x``.
+    evaluated at the stage time ``t`` and true state ``x`` by ``expressions``, a function of
+    :data:`~fuzzyftc.faults.compiled.EXPRESSION_SIGNATURE` (interpreted or compiled).
     """
     q = u.shape[0]
     variables[0] = t
@@ -172,9 +173,7 @@ def _apply_actuator_faults(
         for which in range(2):  # one call site of the evaluator for both programs
             p = faults.rho[f] if which == 0 else faults.ubar[f]
             if p >= 0:
-                value = evaluate_program(
-                    programs.ops, programs.args, programs.bounds[p], programs.bounds[p + 1], variables, stack
-                )
+                value = expressions(p, variables, programs.args, programs.ops, programs.bounds, stack)
                 values = (value, values[1]) if which == 0 else (values[0], value)
         for i in range(q):
             if faults.target[f] >= 0 and faults.target[f] != i:
@@ -240,13 +239,16 @@ def _rk4_update(Z, dZ, h, count):
         Z[r] += c * (dZ[0, r] + 2.0 * (dZ[1, r] + dZ[2, r]) + dZ[3, r])
 
 
-def closed_loop(dynamics, plant_arrays, controller, loop, Z0, logs, metrics, status):
+def closed_loop(dynamics, expressions, plant_arrays, controller, loop, Z0, logs, metrics, status):
     """Run one closed-loop simulation; returns the number of valid samples.
 
     Parameters
     ----------
     dynamics : cfunc of ``PLANT_SIGNATURE``
         The plant's compiled highest derivatives ``f_i(x, u)``.
+    expressions : cfunc of :data:`~fuzzyftc.faults.compiled.EXPRESSION_SIGNATURE`
+        Evaluates the programs of ``loop.programs`` (the fault expressions), interpreted or
+        compiled (:func:`~fuzzyftc.faults.compiled.evaluator_for`).
     plant_arrays : PlantArrays
         Its parameters, orders and offsets.
     controller : the controller's ``Data``
@@ -278,7 +280,7 @@ def closed_loop(dynamics, plant_arrays, controller, loop, Z0, logs, metrics, sta
     # state, stage buffers and work arrays, allocated once per run
     work = new_work(Z0, n, q, plant.orders.max(), loop.actuator.target.shape[0], loop.sensor.target.shape[0])
     # the work arrays stay alive until the time loop returns: its unmanaged views are safe
-    return time_loop(plant, controller, loop, work, logs, metrics, status)
+    return time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
 
 
 @numba.njit(cache=True, inline="always")
@@ -309,7 +311,7 @@ def new_work(Z0, n, q, max_order, actuator_faults, sensor_faults):
     )
 
 
-def time_loop(plant, controller, loop, work, logs, metrics, status):
+def time_loop(plant, expressions, controller, loop, work, logs, metrics, status):
     """The time loop of :func:`closed_loop`, on unmanaged views of every array (the caller holds
     all of them for the whole call)."""
     plant, controller, loop = unmanaged(plant), unmanaged(controller), unmanaged(loop)
@@ -377,6 +379,7 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
                 n,
                 us,
                 loop.actuator,
+                expressions,
                 loop.programs,
                 work.actuator_latch,
                 latch,
@@ -450,6 +453,7 @@ def time_loop(plant, controller, loop, work, logs, metrics, status):
                         n,
                         us,
                         loop.actuator,
+                        expressions,
                         loop.programs,
                         work.actuator_latch,
                         False,

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..controllers.base import Controller, controller_advance, controller_output  # replaced per kind (lanes_kernel_for)
 from ..controllers.daffttc import Daffttc
+from ..faults.compiled import ExpressionMode, evaluator_for, structure_key
 from ..fuzzy.lanes import LANES, lanes_advance, lanes_approximator_output, lanes_stage, pack_lanes
 from ..metrics import accumulate
 from ..plants.base import PlantData
@@ -82,6 +83,7 @@ def lanes_key(compiled, log_every: int):
         ap.sources.tobytes(),
         ap.n_sets.tobytes(),
         int(ap.leakage),
+        structure_key(compiled.loop.programs),  # one evaluator of the fault expressions per group
     )
 
 
@@ -106,7 +108,7 @@ class LanesControl:
         self.status[:, CANCEL] = 1.0
 
 
-def lanes_loop(dynamics, plant_arrays, controller, fuzzy, loop, work, metrics, status, samples):
+def lanes_loop(dynamics, expressions, plant_arrays, controller, fuzzy, loop, work, metrics, status, samples):
     """Run the ``L`` runs of the stacked structures to their ends (see the module docstring);
     ``samples[v]`` receives what :func:`~fuzzyftc.simulation.kernel.closed_loop` returns for run ``v``."""
     plant_arrays, controller, fuzzy, loop = (
@@ -196,6 +198,7 @@ def lanes_loop(dynamics, plant_arrays, controller, fuzzy, loop, work, metrics, s
                     n,
                     wk.us,
                     lp.actuator,
+                    expressions,
                     lp.programs,
                     wk.actuator_latch,
                     latch,
@@ -298,7 +301,7 @@ def lanes_kernel_for(controller_type: type[Controller]):
     return kernel
 
 
-def run_lanes(compiled_runs, control: LanesControl):
+def run_lanes(compiled_runs, control: LanesControl, expressions: ExpressionMode = "auto"):
     """Run compiled scenarios of one :func:`lanes_key` together; returns each run's
     ``(samples, outputs, inputs, final_states, status)`` (the arguments of
     :func:`~fuzzyftc.simulation.engine.summarise` after the compiled scenario)."""
@@ -346,6 +349,7 @@ def run_lanes(compiled_runs, control: LanesControl):
     kernel = lanes_kernel_for(type(first.controller))  # type: ignore[arg-type]  # a class is hashable
     kernel(
         plant.compiled_dynamics,
+        evaluator_for(first.loop.programs, expressions),  # the runs share its structure (lanes_key)
         stack([c.plant_arrays for c in compiled_runs]),
         controller,
         fuzzy,
