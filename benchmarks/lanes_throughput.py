@@ -39,7 +39,7 @@ FLOPS_PER_STEP_AFTER = 28538
 PEAK_512_PER_CORE = 2 * 8 * 2 * 2.6e9
 
 
-def child_throughput(runs: int, workers: int, lanes: bool, repeats: int) -> dict:
+def child_throughput(runs: int, workers: int, lanes: bool, repeats: int, expressions: str = "") -> dict:
     import fuzzyftc
     from fuzzyftc.simulation.engine import compile_scenario, run_compiled
 
@@ -47,7 +47,9 @@ def child_throughput(runs: int, workers: int, lanes: bool, repeats: int) -> dict
     scenarios = [base.model_copy(update={"seed": i, "faults": [
         f.model_copy(update={"value": 3.0 + 0.001 * i}) if f.kind == "bias" else f for f in base.faults]})
         for i in range(runs)]
-    options = {"lanes": lanes} if lanes else {}  # the baseline's simulate_batch has no lanes option
+    options: dict = {"lanes": lanes} if lanes else {}  # the baselines' simulate_batch has neither option
+    if expressions:
+        options["expressions"] = expressions  # compiled: the warm-up batch below compiles them
     fuzzyftc.simulate_batch(scenarios[:8], keep="metrics", workers=1, **options)  # load the compiled kernel
     best = float("inf")
     for _ in range(repeats):
@@ -56,14 +58,16 @@ def child_throughput(runs: int, workers: int, lanes: bool, repeats: int) -> dict
         best = min(best, time.perf_counter() - t0)
     assert not any(r.diverged for r in results)
     compiled = compile_scenario(base)
-    run_compiled(compiled, 0)
+    single_options = {"expressions": expressions} if expressions else {}
+    run_compiled(compiled, 0, **single_options)
     single = float("inf")
     for _ in range(15):
         t0 = time.perf_counter()
-        run_compiled(compiled, 0)
+        run_compiled(compiled, 0, **single_options)
         single = min(single, time.perf_counter() - t0)
     rmse = results[0].metrics()["outputs"]["y1"]["rmse"]
-    return {"runs": runs, "workers": workers, "lanes": lanes, "seconds": best, "runs_per_second": runs / best,
+    return {"runs": runs, "workers": workers, "lanes": lanes, "expressions": expressions or "interpreted",
+            "seconds": best, "runs_per_second": runs / best,
             "single_kernel_s": single, "first_rmse_y1": rmse, "package": str(Path(fuzzyftc.__file__).parent)}
 
 
@@ -119,9 +123,8 @@ def child_start_phases(out: str) -> dict:
 
     t0 = time.perf_counter()
     import matplotlib.pyplot  # noqa: F401
-    import pandas  # noqa: F401
-    import pyarrow  # noqa: F401
-    marks["import pandas, pyarrow, matplotlib"] = time.perf_counter() - t0
+    import pyarrow.parquet  # noqa: F401
+    marks["import pyarrow, matplotlib"] = time.perf_counter() - t0
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -144,39 +147,45 @@ def main(quick: bool = False, repeats: int = 3) -> dict:
             if paths[label] is None:
                 print(f"baseline {revision}: not available (no git checkout); not measured")
                 del paths[label]
-        configs = [(label, lanes) for label in paths for lanes in ((False, True) if label == "after" else (False,))]
+        # after: one run per call with the fault expressions interpreted and compiled, and the lanes
+        configs = [(label, False, "") for label in paths if label != "after"] + [
+            ("after", False, "interpreted"), ("after", False, "compiled"), ("after", True, "compiled")]
         for workers in (1, 2):
-            for label, lanes in configs:
-                row = run_child(["throughput", str(runs), str(workers), str(int(lanes)), str(repeats)], paths[label])
+            for label, lanes, expressions in configs:
+                row = run_child(["throughput", str(runs), str(workers), str(int(lanes)), str(repeats), expressions],
+                                paths[label])
                 row["code"] = label
                 out["rows"].append(row)
-                print(f"{label:18s} {'lanes  ' if lanes else 'per-run'} {workers} thread{'s' if workers > 1 else ' '}: "
+                print(f"{label:18s} {'lanes  ' if lanes else 'per-run'} {row['expressions']:11s} "
+                      f"{workers} thread{'s' if workers > 1 else ' '}: "
                       f"{row['runs_per_second']:7.1f} runs/s   "
                       f"single run (kernel) {row['single_kernel_s'] * 1e3:.2f} ms",
                       flush=True)
         out["start"] = start_time(Path(tmp))
     rows = out["rows"]
 
-    def rate(code, lanes, workers):
-        match = [r["runs_per_second"] for r in rows
-                 if r["code"] == code and r["lanes"] == lanes and r["workers"] == workers]
+    def rate(code, lanes, workers, expressions="compiled"):
+        match = [r["runs_per_second"] for r in rows if r["code"] == code and r["lanes"] == lanes
+                 and r["workers"] == workers and (code != "after" or r["expressions"] == expressions)]
         return match[0] if match else None
 
     limit = 2 * PEAK_512_PER_CORE / (FLOPS_PER_STEP_AFTER * 2000)
-    best_after = max(rate("after", False, 2), rate("after", True, 2))
+    best_after = max(rate("after", False, 2), rate("after", True, 2), rate("after", False, 2, "interpreted"))
     out["limit_512_runs_per_second_2_cores"] = limit
     out["distance_to_512_limit"] = limit / best_after
     print(f"\n512-bit arithmetic limit on 2 cores: {limit:.0f} runs/s ({FLOPS_PER_STEP_AFTER} flops per step at "
           f"{PEAK_512_PER_CORE / 1e9:.1f} GFLOP/s per core); the best batch path is {limit / best_after:.1f}x below it")
-    singles = {r["code"]: r["single_kernel_s"] for r in rows if r["workers"] == 1 and not r["lanes"]}
     for label in BASELINES.values():
         before = rate(label, False, 2)
         if not before:
             continue
-        for lanes in (False, True):
-            ratio = rate("after", lanes, 2) / before
-            out[f"speedup_{'lanes' if lanes else 'per_run'}_2_threads_over_{label}"] = ratio
-            print(f"2 threads, {'lanes' if lanes else 'per-run'} path over {label}: {ratio:.2f}x (target >= 3x)")
+        for lanes, expressions in ((False, "interpreted"), (False, "compiled"), (True, "compiled")):
+            ratio = rate("after", lanes, 2, expressions) / before
+            path = f"{'lanes' if lanes else 'per_run'}_{expressions}"
+            out[f"speedup_{path}_2_threads_over_{label}"] = ratio
+            print(f"2 threads, {path} over {label}: {ratio:.2f}x (target >= 3x)")
+    singles = {f"{r['code']} ({r['expressions']})": r["single_kernel_s"] for r in rows
+               if r["workers"] == 1 and not r["lanes"]}
     print("single run (kernel, metrics only): " + ", ".join(f"{code} {s * 1e3:.2f} ms" for code, s in singles.items()))
     start = out["start"]
     print(f"`fuzzyftc run paper-case3`: first {start['first_wall_s']:.2f} s, second {start['second_wall_s']:.2f} s "
@@ -193,7 +202,8 @@ if __name__ == "__main__":
         what = sys.argv[i + 1]
         if what == "throughput":
             n, w, lanes, rep = (int(a) for a in sys.argv[i + 2: i + 6])
-            print(json.dumps(child_throughput(n, w, bool(lanes), rep)))
+            expressions = sys.argv[i + 6] if len(sys.argv) > i + 6 else ""
+            print(json.dumps(child_throughput(n, w, bool(lanes), rep, expressions)))
         else:
             print(json.dumps(child_start_phases(sys.argv[i + 2])))
     else:

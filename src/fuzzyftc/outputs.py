@@ -20,6 +20,8 @@ import threading
 import uuid
 from pathlib import Path
 
+import numpy as np
+
 from .metrics import to_json_ready
 from .scenarios import ScenarioError, dump_scenario
 
@@ -131,8 +133,28 @@ def write_run(result, out_dir: str | Path, trajectory: bool = True) -> Path:
     (out / "metrics.json").write_text(json.dumps(to_json_ready(result.metrics()), indent=2) + "\n")
     (out / "scenario.toml").write_text(dump_scenario(result.scenario))
     if trajectory:
-        frame = result.to_pandas()
-        frame.to_csv(out / "trajectory.csv", index=False, float_format="%.10g")
-        frame.to_parquet(out / "trajectory.parquet", index=False)
+        write_trajectory(result.columns(), out)
         plot_result(result, path=out / "figure.png")
     return out
+
+
+def write_trajectory(columns: dict[str, np.ndarray], out: Path) -> None:
+    """``trajectory.csv`` (10 significant digits) and ``trajectory.parquet`` (every bit) of the
+    float columns of :meth:`~fuzzyftc.simulation.result.SimulationResult.columns`.
+
+    Written with NumPy and pyarrow, without pandas, whose import cost about a sixth of each
+    ``fuzzyftc run`` (docs/performance.md, start-up): pyarrow builds each column from the array's
+    memory (``Array.from_buffers``), as ``pyarrow.array`` would only after importing pandas to
+    check whether the array is one of its types."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    names = list(columns)
+    arrays = [np.ascontiguousarray(columns[name], dtype=np.float64) for name in names]
+    np.savetxt(
+        out / "trajectory.csv", np.column_stack(arrays), fmt="%.10g", delimiter=",", header=",".join(names), comments=""
+    )
+    table = pa.Table.from_arrays(
+        [pa.Array.from_buffers(pa.float64(), a.size, [None, pa.py_buffer(a)]) for a in arrays], names=names
+    )
+    pq.write_table(table, out / "trajectory.parquet")

@@ -15,6 +15,7 @@ import matplotlib
 matplotlib.use("Agg")  # figures are written to files; no display is needed
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 
 def _unit(plant, name, fallback=""):
@@ -103,6 +104,10 @@ def plot_result(result, path=None, title=None, dpi=110):
                 ax.set_title(f"({letter})", loc="left", fontsize=10, fontweight="bold")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7, loc="upper right")
+            # a few ticks: matplotlib makes every tick an object at each draw, a sixth of the
+            # figure's time with the default locator (docs/performance.md, start-up)
+            ax.yaxis.set_major_locator(MaxNLocator(4))
+            ax.xaxis.set_major_locator(MaxNLocator(5))
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     if result.diverged:

@@ -16,12 +16,35 @@ The modules: :mod:`.spec` (the campaign file), :mod:`.plan` (runs, seeds, scenar
 :mod:`.report` (the HTML report), :mod:`.evaluate` (lists of runs), :mod:`.cli` (``fuzzyftc campaign ...``).
 """
 
-from .evaluate import RunEvaluator
-from .plan import CampaignPlan, RunPoint, load_plan, plan_from_manifest, run_streams
-from .report import write_report
-from .run import run_campaign
-from .spec import CampaignError
-from .storage import load_results, read_manifest
+from typing import TYPE_CHECKING
+
+from ..lazy_imports import lazy_entries
+
+if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
+    from .evaluate import RunEvaluator
+    from .plan import CampaignPlan, RunPoint, load_plan, plan_from_manifest, run_streams
+    from .report import write_report
+    from .run import run_campaign
+    from .spec import CampaignError
+    from .storage import load_results, read_manifest
+
+# imported on first use (fuzzyftc.lazy_imports): `fuzzyftc run` does not load what this package needs
+__getattr__ = lazy_entries(
+    __name__,
+    {
+        "RunEvaluator": "evaluate",
+        "CampaignPlan": "plan",
+        "RunPoint": "plan",
+        "load_plan": "plan",
+        "plan_from_manifest": "plan",
+        "run_streams": "plan",
+        "write_report": "report",
+        "run_campaign": "run",
+        "CampaignError": "spec",
+        "load_results": "storage",
+        "read_manifest": "storage",
+    },
+)
 
 __all__ = [
     "CampaignError",

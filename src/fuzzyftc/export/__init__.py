@@ -10,9 +10,28 @@ closed loop with the simulated plant (docs/export_c.md).
 - :mod:`~fuzzyftc.export.command`: the command line.
 """
 
-from .c_code import CController, ExportError, generate
-from .closed_loop import ClosedLoopCheck, closed_loop_check
-from .files import ExportedFiles, export_c
+from typing import TYPE_CHECKING
+
+from ..lazy_imports import lazy_entries
+
+if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
+    from .c_code import CController, ExportError, generate
+    from .closed_loop import ClosedLoopCheck, closed_loop_check
+    from .files import ExportedFiles, export_c
+
+# imported on first use (fuzzyftc.lazy_imports): `fuzzyftc run` does not load what this package needs
+__getattr__ = lazy_entries(
+    __name__,
+    {
+        "CController": "c_code",
+        "ExportError": "c_code",
+        "generate": "c_code",
+        "ClosedLoopCheck": "closed_loop",
+        "closed_loop_check": "closed_loop",
+        "ExportedFiles": "files",
+        "export_c": "files",
+    },
+)
 
 __all__ = [
     "CController",

@@ -5,8 +5,9 @@ The entries are imported on first use (PEP 562), so that the modules the loop is
 without importing the engine, which imports them.
 """
 
-import importlib
 from typing import TYPE_CHECKING
+
+from ..lazy_imports import lazy_entries
 
 if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
     from .engine import RunControl, compile_scenario, simulate, simulate_batch
@@ -33,8 +34,4 @@ __all__ = [
 ]
 assert sorted(__all__) == sorted(_ENTRIES)
 
-
-def __getattr__(name):
-    if name in _ENTRIES:
-        return getattr(importlib.import_module(f".{_ENTRIES[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_entries(__name__, _ENTRIES)

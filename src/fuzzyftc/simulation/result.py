@@ -149,6 +149,10 @@ class SimulationResult:
         signals (``s1``, ``eps_hat1``, ... for DAFFTTC), ``d``; measured states if they differ."""
         import pandas as pd
 
+        return pd.DataFrame(self.columns())
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The columns of :meth:`to_pandas`, in its order: name to a ``(samples,)`` array."""
         columns: dict[str, Any] = {"t": self.t}
         for j, name in enumerate(self.plant.state_names):
             columns[name] = self.x[:, j]
@@ -168,7 +172,7 @@ class SimulationResult:
         if self.scenario.sensor_faults or np.any(np.asarray(self.scenario.measurement_noise.variance) > 0):
             for j, name in enumerate(self.plant.state_names):
                 columns[f"{name}_measured"] = self.z[:, j]
-        return pd.DataFrame(columns)
+        return columns
 
     def metrics(self) -> dict:
         """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""

@@ -15,10 +15,34 @@ The modules: :mod:`.spec` (the study file), :mod:`.run` (tuning and testing), :m
 :mod:`.claims` (the paper's-claims study), :mod:`.command` (``fuzzyftc study``).
 """
 
-from .report import write_study
-from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
-from .spec import StudySection, read_study_file
-from .stats import bootstrap_mean, paired_ratio, ranking, verdict
+from typing import TYPE_CHECKING
+
+from ..lazy_imports import lazy_entries
+
+if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
+    from .report import write_study
+    from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
+    from .spec import StudySection, read_study_file
+    from .stats import bootstrap_mean, paired_ratio, ranking, verdict
+
+# imported on first use (fuzzyftc.lazy_imports): `fuzzyftc run` does not load what this package needs
+__getattr__ = lazy_entries(
+    __name__,
+    {
+        "write_study": "report",
+        "StudyPlan": "run",
+        "StudyResult": "run",
+        "plan_study": "run",
+        "run_study": "run",
+        "scenario_identity": "run",
+        "StudySection": "spec",
+        "read_study_file": "spec",
+        "bootstrap_mean": "stats",
+        "paired_ratio": "stats",
+        "ranking": "stats",
+        "verdict": "stats",
+    },
+)
 
 __all__ = [
     "StudyPlan",

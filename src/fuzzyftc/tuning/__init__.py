@@ -15,10 +15,39 @@ The modules: :mod:`.spec` (the tuning file), :mod:`.problem` (runs and scores), 
 :mod:`.command` (``fuzzyftc tune``).
 """
 
-from .files import load_problem, trials_frame, write_outputs
-from .problem import TuningProblem, available_metrics, score_rows
-from .spec import Objective, Parameter, TuneOptions, TuningError, read_tune_file
-from .tuner import completed_trials, open_study, run_tuning, select_trial, storage_url, trial_runs
+from typing import TYPE_CHECKING
+
+from ..lazy_imports import lazy_entries
+
+if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
+    from .files import load_problem, trials_frame, write_outputs
+    from .problem import TuningProblem, available_metrics, score_rows
+    from .spec import Objective, Parameter, TuneOptions, TuningError, read_tune_file
+    from .tuner import completed_trials, open_study, run_tuning, select_trial, storage_url, trial_runs
+
+# imported on first use (fuzzyftc.lazy_imports): `fuzzyftc run` does not load what this package needs
+__getattr__ = lazy_entries(
+    __name__,
+    {
+        "load_problem": "files",
+        "trials_frame": "files",
+        "write_outputs": "files",
+        "TuningProblem": "problem",
+        "available_metrics": "problem",
+        "score_rows": "problem",
+        "Objective": "spec",
+        "Parameter": "spec",
+        "TuneOptions": "spec",
+        "TuningError": "spec",
+        "read_tune_file": "spec",
+        "completed_trials": "tuner",
+        "open_study": "tuner",
+        "run_tuning": "tuner",
+        "select_trial": "tuner",
+        "storage_url": "tuner",
+        "trial_runs": "tuner",
+    },
+)
 
 __all__ = [
     "Objective",
