@@ -9,7 +9,8 @@ Two functions have that signature:
 
 - :func:`interpreter`: runs program ``p``'s op codes on a small stack
   (:func:`~fuzzyftc.faults.expressions.evaluate_program`); one compiled function for every
-  expression there is;
+  expression there is. The loop itself inlines the same interpreter and calls it directly when
+  the expressions are not compiled (called through a function pointer it cost 8 % of a run);
 - :func:`compiled_function` of a table: the table's programs written out as straight-line code,
   one assignment per op code, compiled by Numba. Each operation is a call of the interpreter's
   own :func:`~fuzzyftc.faults.expressions.apply_binary` or
@@ -183,18 +184,23 @@ def compiled_function(programs: Programs):
         return _compiled[key]
 
 
-def evaluator_for(programs: Programs, mode: str = "auto", key: str | None = None):
-    """The function the loop calls for ``programs`` under ``mode`` (:data:`EXPRESSION_MODES`)."""
+def evaluator_for(programs: Programs, mode: str = "auto", key: str | None = None) -> tuple:
+    """``(function, compiled)`` for the loop: the programs' compiled function and True, or, when
+    ``mode`` (:data:`EXPRESSION_MODES`) says to interpret them, :func:`interpreter` and False (the
+    loop then runs its own inlined interpreter and never calls the function)."""
     if mode not in EXPRESSION_MODES:
         raise ValueError(f"expressions = {mode!r}: allowed: {', '.join(map(repr, EXPRESSION_MODES))}")
-    if mode == "interpreted" or len(programs.bounds) <= 1:
-        return interpreter()
-    if mode == "compiled":
-        return compiled_function(programs)
-    key = key or structure_key(programs)
-    if key in _compiled:
-        return _compiled[key]
-    with _lock:
-        _uses[key] = _uses.get(key, 0) + 1
-        ready = _uses[key] > AUTO_AFTER
-    return compiled_function(programs) if ready else interpreter()
+    function = None
+    if mode == "compiled" and len(programs.bounds) > 1:
+        function = compiled_function(programs)
+    elif mode == "auto" and len(programs.bounds) > 1:
+        key = key or structure_key(programs)
+        function = _compiled.get(key)
+        if function is None:
+            with _lock:
+                _uses[key] = _uses.get(key, 0) + 1
+                ready = _uses[key] > AUTO_AFTER
+            function = compiled_function(programs) if ready else None
+    if function is None or function is interpreter():
+        return interpreter(), False
+    return function, True

@@ -306,7 +306,10 @@ def run_compiled(
         inputs,
         final_states,
     )
-    loop = compiled.loop._replace(sim=compiled.loop.sim._replace(log_every=int(log_every)))
+    evaluate, compiled_expressions = evaluator_for(compiled.loop.programs, expressions)
+    loop = compiled.loop._replace(
+        sim=compiled.loop.sim._replace(log_every=int(log_every), compiled_expressions=compiled_expressions)
+    )
     control = control or RunControl()
     control.steps = compiled.steps
     status = control.status
@@ -316,7 +319,6 @@ def run_compiled(
         compiled.controller_data = controller.pack(scenario.controller, scenario, plant)
     compiled.runs += 1
     data = compiled.controller_data
-    evaluate = evaluator_for(loop.programs, expressions)
     n_valid = int(
         kernel(plant.compiled_dynamics, evaluate, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status)
     )

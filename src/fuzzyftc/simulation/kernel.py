@@ -60,7 +60,7 @@ import numba
 import numpy as np
 
 from ..controllers.base import controller_advance, controller_log, controller_output
-from ..faults.expressions import MAX_STACK
+from ..faults.expressions import MAX_STACK, evaluate_program
 from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
 from ..filters.butterworth import filter_rates
 from ..metrics import accumulate
@@ -150,13 +150,29 @@ def _limit(u, limit, us):
 
 @numba.njit(cache=True, inline="always")
 def _apply_actuator_faults(
-    t, t_step, Zs, n, u, faults, expressions, programs, actuator_latch, latch_now, variables, stack, rho, ubar, ua
+    t,
+    t_step,
+    Zs,
+    n,
+    u,
+    faults,
+    expressions,
+    compiled,
+    programs,
+    actuator_latch,
+    latch_now,
+    variables,
+    stack,
+    rho,
+    ubar,
+    ua,
 ):
     """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition).
 
     Windows are tested at the step's start ``t_step`` (see :func:`_measure`); the expressions are
-    evaluated at the stage time ``t`` and true state ``x`` by ``expressions``, a function of
-    :data:`~fuzzyftc.faults.compiled.EXPRESSION_SIGNATURE` (interpreted or compiled).
+    evaluated at the stage time ``t`` and true state ``x``: by ``expressions``, the programs'
+    compiled function (:mod:`fuzzyftc.faults.compiled`), if ``compiled``, else by the interpreter,
+    inlined here (called through a function pointer it cost 8 % of a paper-case3 run, measured).
     """
     q = u.shape[0]
     variables[0] = t
@@ -173,7 +189,12 @@ def _apply_actuator_faults(
         for which in range(2):  # one call site of the evaluator for both programs
             p = faults.rho[f] if which == 0 else faults.ubar[f]
             if p >= 0:
-                value = expressions(p, variables, programs.args, programs.ops, programs.bounds, stack)
+                if compiled:
+                    value = expressions(p, variables, programs.args, programs.ops, programs.bounds, stack)
+                else:
+                    value = evaluate_program(
+                        programs.ops, programs.args, programs.bounds[p], programs.bounds[p + 1], variables, stack
+                    )
                 values = (value, values[1]) if which == 0 else (values[0], value)
         for i in range(q):
             if faults.target[f] >= 0 and faults.target[f] != i:
@@ -247,8 +268,8 @@ def closed_loop(dynamics, expressions, plant_arrays, controller, loop, Z0, logs,
     dynamics : cfunc of ``PLANT_SIGNATURE``
         The plant's compiled highest derivatives ``f_i(x, u)``.
     expressions : cfunc of :data:`~fuzzyftc.faults.compiled.EXPRESSION_SIGNATURE`
-        Evaluates the programs of ``loop.programs`` (the fault expressions), interpreted or
-        compiled (:func:`~fuzzyftc.faults.compiled.evaluator_for`).
+        The compiled programs of ``loop.programs`` (the fault expressions), used if
+        ``loop.sim.compiled_expressions`` (:func:`~fuzzyftc.faults.compiled.evaluator_for`).
     plant_arrays : PlantArrays
         Its parameters, orders and offsets.
     controller : the controller's ``Data``
@@ -316,7 +337,7 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
     all of them for the whole call)."""
     plant, controller, loop = unmanaged(plant), unmanaged(controller), unmanaged(loop)
     logs, metrics, status, work = unmanaged(logs), unmanaged(metrics), unmanaged(status), unmanaged(work)
-    dt, steps, mode, substeps, bound, log_every = loop.sim
+    dt, steps, mode, substeps, bound, log_every, compiled_expressions = loop.sim
     Z, Zs, dZ, z, u, us, ua = work.Z, work.Zs, work.dZ, work.z, work.u, work.us, work.ua
     yd, uf, final_states = work.yd, work.uf, metrics.final_states
     orders, offsets = plant.orders, plant.offsets
@@ -380,6 +401,7 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
                 us,
                 loop.actuator,
                 expressions,
+                compiled_expressions,
                 loop.programs,
                 work.actuator_latch,
                 latch,
@@ -454,6 +476,7 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
                         us,
                         loop.actuator,
                         expressions,
+                        compiled_expressions,
                         loop.programs,
                         work.actuator_latch,
                         False,

@@ -199,6 +199,7 @@ def lanes_loop(dynamics, expressions, plant_arrays, controller, fuzzy, loop, wor
                     wk.us,
                     lp.actuator,
                     expressions,
+                    lp.sim.compiled_expressions,
                     lp.programs,
                     wk.actuator_latch,
                     latch,
@@ -301,19 +302,11 @@ def lanes_kernel_for(controller_type: type[Controller]):
     return kernel
 
 
-def run_lanes(compiled_runs, control: LanesControl, expressions: ExpressionMode = "auto"):
-    """Run compiled scenarios of one :func:`lanes_key` together; returns each run's
-    ``(samples, outputs, inputs, final_states, status)`` (the arguments of
-    :func:`~fuzzyftc.simulation.engine.summarise` after the compiled scenario)."""
+def lanes_arguments(compiled_runs, status, expressions: ExpressionMode = "auto") -> tuple:
+    """The arguments of :func:`lanes_loop` for :data:`LANES` compiled scenarios of one
+    :func:`lanes_key` (a group of fewer is padded by the caller), ``status`` ``(LANES, STATUS_SIZE)``."""
     from ..metrics import MetricState, metric_settings, new_accumulators
 
-    count = len(compiled_runs)
-    if not 1 <= count <= LANES:
-        raise ValueError(f"run_lanes: {count} runs, expected 1 to {LANES}")
-    for c in compiled_runs:
-        c.runs += 1
-    # a group of fewer runs is padded with copies of its last run (stacking copies every array)
-    compiled_runs = list(compiled_runs) + [compiled_runs[-1]] * (LANES - count)
     first = compiled_runs[0]
     plant = first.plant
     metrics, works = [], []
@@ -336,7 +329,10 @@ def run_lanes(compiled_runs, control: LanesControl, expressions: ExpressionMode 
                 compiled.loop.sensor.target.shape[0],
             )
         )
-    loop = stack([c.loop._replace(sim=c.loop.sim._replace(log_every=0)) for c in compiled_runs])
+    evaluate, compiled = evaluator_for(first.loop.programs, expressions)  # the runs share its structure (lanes_key)
+    loop = stack(
+        [c.loop._replace(sim=c.loop.sim._replace(log_every=0, compiled_expressions=compiled)) for c in compiled_runs]
+    )
     data = [c.controller_data for c in compiled_runs]
     fuzzy = pack_lanes([d.approximator for d in data])
     controller = stack(data)
@@ -344,21 +340,35 @@ def run_lanes(compiled_runs, control: LanesControl, expressions: ExpressionMode 
     controller = controller._replace(
         approximator=controller.approximator._replace(theta=np.full_like(controller.approximator.theta, np.nan))
     )
-    stacked_metrics = stack(metrics)
-    samples = np.zeros(LANES, dtype=np.int64)
-    kernel = lanes_kernel_for(type(first.controller))  # type: ignore[arg-type]  # a class is hashable
-    kernel(
+    return (
         plant.compiled_dynamics,
-        evaluator_for(first.loop.programs, expressions),  # the runs share its structure (lanes_key)
+        evaluate,
         stack([c.plant_arrays for c in compiled_runs]),
         controller,
         fuzzy,
         loop,
         stack(works),
-        stacked_metrics,
-        control.status,
-        samples,
+        stack(metrics),
+        status,
+        np.zeros(LANES, dtype=np.int64),
     )
+
+
+def run_lanes(compiled_runs, control: LanesControl, expressions: ExpressionMode = "auto"):
+    """Run compiled scenarios of one :func:`lanes_key` together; returns each run's
+    ``(samples, outputs, inputs, final_states, status)`` (the arguments of
+    :func:`~fuzzyftc.simulation.engine.summarise` after the compiled scenario)."""
+    count = len(compiled_runs)
+    if not 1 <= count <= LANES:
+        raise ValueError(f"run_lanes: {count} runs, expected 1 to {LANES}")
+    for c in compiled_runs:
+        c.runs += 1
+    # a group of fewer runs is padded with copies of its last run (stacking copies every array)
+    compiled_runs = list(compiled_runs) + [compiled_runs[-1]] * (LANES - count)
+    arguments = lanes_arguments(compiled_runs, control.status, expressions)
+    kernel = lanes_kernel_for(type(compiled_runs[0].controller))  # type: ignore[arg-type]  # a class is hashable
+    kernel(*arguments)
+    stacked_metrics, samples = arguments[7], arguments[9]
     return [
         (
             int(samples[v]),

@@ -42,6 +42,9 @@ class SimSettings(NamedTuple):
     substeps: int  # RK4 substeps of the plant per dt in sampled mode
     bound: float  # divergence bound on |x_j|
     log_every: int  # log samples 0, log_every, ...; 0 logs nothing
+    # fault expressions by the compiled function the loop is given (fuzzyftc.faults.compiled),
+    # else by the interpreter inlined in the loop
+    compiled_expressions: bool = False
 
 
 class LoopInputs(NamedTuple):
