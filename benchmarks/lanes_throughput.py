@@ -9,7 +9,7 @@ issue started from, and the same code without fast-math reassociation), each ext
 ``sys.path`` (its kernel compiles there once, about a minute). Every configuration runs in a
 fresh child process, interleaved, best of ``--repeats``.
 
-    python benchmarks/lanes_throughput.py            # about 8 minutes on 2 busy cores
+    python benchmarks/lanes_throughput.py            # three rounds, about 8 minutes on 2 cores
     python benchmarks/lanes_throughput.py --quick    # fewer runs, no baseline (CI smoke test)
 
 Writes benchmarks/results/lanes_throughput.json.
@@ -134,10 +134,11 @@ def child_start_phases(out: str) -> dict:
     return marks
 
 
-def main(quick: bool = False, repeats: int = 3) -> dict:
+def main(quick: bool = False, repeats: int = 3, rounds: int = 3) -> dict:
     runs = 16 if quick else 128
     repeats = 1 if quick else repeats
-    out: dict = {"runs": runs, "repeats": repeats, "baselines": {} if quick else BASELINES, "rows": []}
+    rounds = 1 if quick else rounds
+    out: dict = {"runs": runs, "repeats": repeats, "rounds": rounds, "baselines": {} if quick else BASELINES, "rows": []}
     with tempfile.TemporaryDirectory() as tmp:
         paths = {"after": None}
         for revision, label in ({} if quick else BASELINES).items():
@@ -150,19 +151,30 @@ def main(quick: bool = False, repeats: int = 3) -> dict:
         # after: one run per call with the fault expressions interpreted and compiled, and the lanes
         configs = [(label, False, "") for label in paths if label != "after"] + [
             ("after", False, "interpreted"), ("after", False, "compiled"), ("after", True, "compiled")]
-        for workers in (1, 2):
-            for label, lanes, expressions in configs:
-                row = run_child(["throughput", str(runs), str(workers), str(int(lanes)), str(repeats), expressions],
-                                paths[label])
-                row["code"] = label
-                out["rows"].append(row)
-                print(f"{label:18s} {'lanes  ' if lanes else 'per-run'} {row['expressions']:11s} "
-                      f"{workers} thread{'s' if workers > 1 else ' '}: "
-                      f"{row['runs_per_second']:7.1f} runs/s   "
-                      f"single run (kernel) {row['single_kernel_s'] * 1e3:.2f} ms",
-                      flush=True)
+        # rounds over every configuration, the best of each kept: the machine's load changes
+        # between configurations, and a round measures all of them under nearly the same load
+        best: dict = {}
+        for round_ in range(rounds):
+            for workers in (1, 2):
+                for label, lanes, expressions in configs:
+                    row = run_child(["throughput", str(runs), str(workers), str(int(lanes)), str(repeats),
+                                     expressions], paths[label])
+                    row["code"], row["round"] = label, round_
+                    key = (label, lanes, expressions, workers)
+                    if key not in best or row["runs_per_second"] > best[key]["runs_per_second"]:
+                        best[key] = row
+                    print(f"round {round_ + 1}  {label:18s} {'lanes  ' if lanes else 'per-run'} "
+                          f"{row['expressions']:11s} {workers} thread{'s' if workers > 1 else ' '}: "
+                          f"{row['runs_per_second']:7.1f} runs/s   "
+                          f"single run (kernel) {row['single_kernel_s'] * 1e3:.2f} ms",
+                          flush=True)
+        out["rows"] = list(best.values())
         out["start"] = start_time(Path(tmp))
     rows = out["rows"]
+    print("\nbest of the rounds:")
+    for r in rows:
+        print(f"  {r['code']:18s} {'lanes  ' if r['lanes'] else 'per-run'} {r['expressions']:11s} "
+              f"{r['workers']} thread{'s' if r['workers'] > 1 else ' '}: {r['runs_per_second']:7.1f} runs/s")
 
     def rate(code, lanes, workers, expressions="compiled"):
         match = [r["runs_per_second"] for r in rows if r["code"] == code and r["lanes"] == lanes

@@ -122,7 +122,8 @@ def test_runs_give_the_same_bits_interpreted_and_compiled():
         assert a.metrics() == b.metrics()
 
 
-def test_auto_compiles_a_shared_structure_once_and_keeps_every_entry_bit_identical():
+def test_auto_compiles_a_shared_structure_once_and_keeps_every_entry_bit_identical(tmp_path, monkeypatch):
+    monkeypatch.setenv("FUZZYFTC_CACHE_DIR", str(tmp_path))  # not compiled by an earlier test
     base = fuzzyftc.load_scenario("paper-case3", {"sim.T": 2.0})
     # numbers of the faults differ from run to run; their structure does not
     scenarios = [
@@ -136,8 +137,11 @@ def test_auto_compiles_a_shared_structure_once_and_keeps_every_entry_bit_identic
     assert {cx.structure_key(compile_scenario(s).loop.programs) for s in scenarios} == {key}
     cx._compiled.pop(key, None)
     cx._uses.pop(key, None)
+    assert cx.evaluator_for(compile_scenario(scenarios[0]).loop.programs, "auto")[1] is False  # first use
     batch = fuzzyftc.simulate_batch(scenarios, keep="metrics", workers=2)
-    assert key in cx._compiled  # compiled once the structure had run AUTO_AFTER times
+    # compiled at the use after AUTO_AFTER (a run on the other thread may count once more while it
+    # compiles); the runs after that find it compiled and are not counted
+    assert key in cx._compiled and cx.AUTO_AFTER + 1 <= cx._uses[key] < len(scenarios)
     singles = [fuzzyftc.simulate(s, expressions="interpreted") for s in (scenarios[0], scenarios[-1])]
     assert batch[0].metrics() == singles[0].metrics()
     assert batch[-1].metrics() == singles[1].metrics()
@@ -154,9 +158,12 @@ def test_the_expressions_option_is_checked():
 SCRIPT = """
 import json, fuzzyftc
 from fuzzyftc.faults import compiled as cx
-r = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"sim.T": 1.0}), expressions="compiled")
+from fuzzyftc.simulation.engine import compile_scenario
+scenario = fuzzyftc.load_scenario("paper-case3", {"sim.T": 1.0})
+auto_at_once = cx.evaluator_for(compile_scenario(scenario).loop.programs, "auto")[1]
+r = fuzzyftc.simulate(scenario, expressions="compiled")
 files = sorted(p.name for p in cx.cache_folder().rglob("*"))
-print(json.dumps({"rmse": r.metrics()["outputs"]["y1"]["rmse"], "files": files}))
+print(json.dumps({"rmse": r.metrics()["outputs"]["y1"]["rmse"], "files": files, "auto": auto_at_once}))
 """
 
 
@@ -164,6 +171,8 @@ def test_a_compiled_structure_is_kept_on_disk_for_the_next_process(tmp_path):
     env = {**os.environ, "FUZZYFTC_CACHE_DIR": str(tmp_path / "cache")}
     runs = [json.loads(subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
                                       check=True).stdout.strip().splitlines()[-1]) for _ in range(2)]
+    # "auto" interprets a structure new to the machine, and uses at once one compiled before
+    assert (runs[0].pop("auto"), runs[1].pop("auto")) == (False, True)
     assert runs[0] == runs[1]
     names = runs[0]["files"]
     assert any(n.startswith("structure_") and n.endswith(".py") for n in names)

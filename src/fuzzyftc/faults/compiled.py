@@ -27,7 +27,8 @@ op codes and indices only.
 Which one a run uses is the ``expressions`` option of :func:`~fuzzyftc.simulate` and
 :func:`~fuzzyftc.simulate_batch` (:func:`evaluator_for`): ``"interpreted"``, ``"compiled"``, or
 ``"auto"`` (default), compiled once this process has run the structure :data:`AUTO_AFTER` times,
-where compiling (about a second) pays for itself.
+where compiling (about a second) pays for itself, or at once if an earlier process compiled it
+(loading it from the disk cache takes about 2 ms).
 """
 
 from __future__ import annotations
@@ -145,12 +146,15 @@ def cache_folder() -> Path:
     return Path(root) / "expressions"
 
 
+def _module_path(key: str) -> Path:
+    return cache_folder() / f"structure_{key[:32]}.py"
+
+
 def _load_module(key: str, source: str):
     """The generated module of ``key``, written into :func:`cache_folder` if it is not there."""
-    folder = cache_folder()
-    path = folder / f"structure_{key[:32]}.py"
+    path = _module_path(key)
     if not (path.is_file() and path.read_text() == source):
-        folder.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
         staging = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
         staging.write_text(source)
         staging.replace(path)  # atomic: a concurrent process reads the old file or the new one
@@ -200,7 +204,8 @@ def evaluator_for(programs: Programs, mode: str = "auto", key: str | None = None
             with _lock:
                 _uses[key] = _uses.get(key, 0) + 1
                 ready = _uses[key] > AUTO_AFTER
-            function = compiled_function(programs) if ready else None
+            # compiled by an earlier process: its machine code loads from the disk cache in ms
+            function = compiled_function(programs) if ready or _module_path(key).is_file() else None
     if function is None or function is interpreter():
         return interpreter(), False
     return function, True

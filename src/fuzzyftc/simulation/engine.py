@@ -483,7 +483,8 @@ def simulate(
     expressions : {"auto", "compiled", "interpreted"}
         How the loop evaluates the fault expressions (:mod:`fuzzyftc.faults.compiled`): by the
         interpreter, compiled to machine code for their structure, or ``"auto"``: compiled once
-        this process has run the structure ``AUTO_AFTER`` times. The results are the same bits.
+        this process has run the structure ``AUTO_AFTER`` times, or at once if an earlier process
+        compiled it (it is then loaded from the disk cache). The results are the same bits.
 
     Returns
     -------
