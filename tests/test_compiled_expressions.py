@@ -190,3 +190,20 @@ def test_an_unwritable_cache_falls_back_to_the_interpreter(tmp_path, monkeypatch
     with pytest.warns(UserWarning, match="not compiled: cannot write"):
         assert cx.compiled_function(programs) is cx.interpreter()
     cx._compiled.pop(cx.structure_key(programs), None)
+
+
+def test_a_single_run_never_waits_for_the_compiler(tmp_path, monkeypatch):
+    """``simulate`` with "auto" (the explorer's drags, `fuzzyftc run`) interprets a structure no
+    process has compiled, however often it runs, and uses it at once when one has."""
+    monkeypatch.setenv("FUZZYFTC_CACHE_DIR", str(tmp_path))
+    scenario = fuzzyftc.load_scenario("paper-case3", {"sim.T": 0.05, "faults.2.ubar": "x11 * 2.5 - u1 / 7"})
+    from fuzzyftc.simulation.engine import compile_scenario
+
+    programs = compile_scenario(scenario).loop.programs
+    key = cx.structure_key(programs)
+    cx._compiled.pop(key, None)
+    for _ in range(cx.AUTO_AFTER + 4):
+        fuzzyftc.simulate(scenario)
+    assert key not in cx._compiled and cx.evaluator_for(programs, "available")[1] is False
+    cx.compiled_function(programs)  # as a batch or another process would
+    assert cx.evaluator_for(programs, "available")[1] is True

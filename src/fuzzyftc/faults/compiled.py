@@ -26,9 +26,10 @@ op codes and indices only.
 
 Which one a run uses is the ``expressions`` option of :func:`~fuzzyftc.simulate` and
 :func:`~fuzzyftc.simulate_batch` (:func:`evaluator_for`): ``"interpreted"``, ``"compiled"``, or
-``"auto"`` (default), compiled once this process has run the structure :data:`AUTO_AFTER` times,
-where compiling (about a second) pays for itself, or at once if an earlier process compiled it
-(loading it from the disk cache takes about 2 ms).
+``"auto"`` (default): compiled if this process or an earlier one compiled the structure (loading
+it from the disk cache takes about 2 ms); otherwise interpreted, and a batch compiles it once the
+process has run it :data:`AUTO_AFTER` times, where compiling (about a second) pays for itself. A
+single :func:`~fuzzyftc.simulate` never waits for the compiler.
 """
 
 from __future__ import annotations
@@ -190,20 +191,26 @@ def compiled_function(programs: Programs):
 
 def evaluator_for(programs: Programs, mode: str = "auto", key: str | None = None) -> tuple:
     """``(function, compiled)`` for the loop: the programs' compiled function and True, or, when
-    ``mode`` (:data:`EXPRESSION_MODES`) says to interpret them, :func:`interpreter` and False (the
-    loop then runs its own inlined interpreter and never calls the function)."""
-    if mode not in EXPRESSION_MODES:
+    they are to be interpreted, :func:`interpreter` and False (the loop then runs its own inlined
+    interpreter and never calls the function).
+
+    ``mode`` is one of :data:`EXPRESSION_MODES`, or ``"available"``: compiled if this process or
+    an earlier one compiled the structure, never compiling now (what a single ``simulate`` does
+    with ``"auto"``, so that one run, or an explorer's drag, never waits for the compiler)."""
+    if mode not in (*EXPRESSION_MODES, "available"):
         raise ValueError(f"expressions = {mode!r}: allowed: {', '.join(map(repr, EXPRESSION_MODES))}")
     function = None
     if mode == "compiled" and len(programs.bounds) > 1:
         function = compiled_function(programs)
-    elif mode == "auto" and len(programs.bounds) > 1:
+    elif mode in ("auto", "available") and len(programs.bounds) > 1:
         key = key or structure_key(programs)
         function = _compiled.get(key)
         if function is None:
-            with _lock:
-                _uses[key] = _uses.get(key, 0) + 1
-                ready = _uses[key] > AUTO_AFTER
+            ready = False
+            if mode == "auto":
+                with _lock:
+                    _uses[key] = _uses.get(key, 0) + 1
+                    ready = _uses[key] > AUTO_AFTER
             # compiled by an earlier process: its machine code loads from the disk cache in ms
             function = compiled_function(programs) if ready or _module_path(key).is_file() else None
     if function is None or function is interpreter():

@@ -482,9 +482,10 @@ def simulate(
         To watch the run's progress or cancel it from another thread.
     expressions : {"auto", "compiled", "interpreted"}
         How the loop evaluates the fault expressions (:mod:`fuzzyftc.faults.compiled`): by the
-        interpreter, compiled to machine code for their structure, or ``"auto"``: compiled once
-        this process has run the structure ``AUTO_AFTER`` times, or at once if an earlier process
-        compiled it (it is then loaded from the disk cache). The results are the same bits.
+        interpreter, compiled to machine code for their structure, or ``"auto"``: compiled if
+        this process or an earlier one compiled the structure (loaded from the disk cache),
+        interpreted otherwise; a single run never waits for the compiler (a batch does, see
+        :func:`simulate_batch`). The results are the same bits.
 
     Returns
     -------
@@ -505,6 +506,8 @@ def simulate(
     check_memory(scenario, 1)
     control = control or RunControl()
     compiled = compile_scenario(scenario)
+    if expressions == "auto":
+        expressions = "available"  # type: ignore[assignment]  # one run: never wait for the compiler
     if threading.current_thread() is not threading.main_thread():
         return run_compiled(compiled, 1, control, expressions)
     results = []
@@ -557,8 +560,9 @@ def simulate_batch(
         runs go one by one). Off by default: on this project's machine it is about half as fast
         as one run per call (docs/performance.md says why); the results are the same bits.
     expressions : {"auto", "compiled", "interpreted"}
-        How the fault expressions are evaluated, as in :func:`simulate`: with ``"auto"`` a batch
-        whose runs share their expressions' structure (any numbers) compiles them once.
+        How the fault expressions are evaluated, as in :func:`simulate`; with ``"auto"`` a batch
+        compiles a structure of expressions (any numbers) once the process has run it
+        ``AUTO_AFTER`` (16) times.
 
     Returns
     -------
