@@ -134,10 +134,13 @@ def measure_after(repeats: int) -> dict:
         "theta step (2 x 625 x 4 FMA)": best_of(steps_of_theta, ap, STEPS, repeats=repeats),
     }
     pid = compile_scenario(fuzzyftc.load_scenario("paper-case3", {"controller.kind": "pid"}))
-    parts["plant, faults, references, filter, RK4, metrics"] = best_of(run_compiled, pid, 0, repeats=repeats)
+    # "after": the fault expressions compiled, as a batch runs them (fuzzyftc.faults.compiled)
+    parts["plant, faults, references, filter, RK4, metrics"] = best_of(
+        run_compiled, pid, 0, None, "compiled", repeats=repeats
+    )
     kernel = compile_scenario(fuzzyftc.load_scenario("paper-case3"))
-    run_compiled(kernel, 0)
-    whole = min(best_of(run_compiled, kernel, 0, repeats=1) for _ in range(repeats))
+    run_compiled(kernel, 0, None, "compiled")
+    whole = min(best_of(run_compiled, kernel, 0, None, "compiled", repeats=1) for _ in range(repeats))
     return {"parts_s": parts, "kernel_s": whole}
 
 
