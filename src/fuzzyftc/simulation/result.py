@@ -23,8 +23,20 @@ if TYPE_CHECKING:  # pragma: no cover
 LOG_FIELDS = ("x", "z", "u", "ua", "uf")
 
 
+class _Metrics:
+    """``metrics()`` of a run's result: both result types keep the loop's accumulators."""
+
+    def metrics(self) -> dict:
+        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""
+        r: Any = self
+        outputs, inputs = r.accumulators
+        return metrics_dict(
+            r.scenario, r.plant, outputs, inputs, r.samples, r.diverged_at, r.final_states, r.outcome, r.failure
+        )
+
+
 @dataclass
-class SimulationResult:
+class SimulationResult(_Metrics):
     """Logs of one closed-loop run at the samples ``t_k = k dt``.
 
     Attributes
@@ -174,19 +186,6 @@ class SimulationResult:
                 columns[f"{name}_measured"] = self.z[:, j]
         return columns
 
-    def metrics(self) -> dict:
-        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`), from every sample of the run."""
-        return metrics_dict(
-            self.scenario,
-            self.plant,
-            *self.accumulators,
-            self.samples,
-            self.diverged_at,
-            self.final_states,
-            self.outcome,
-            self.failure,
-        )
-
     def plot(self, path=None, **kwargs):
         """The eight panels of the paper's Figs. 3-5 (see :func:`fuzzyftc.plotting.plot_result`)."""
         from ..plotting import plot_result
@@ -199,7 +198,7 @@ def _diverged_at(compiled, n_valid: int, outcome: str) -> float | None:
 
 
 @dataclass
-class RunSummary:
+class RunSummary(_Metrics):
     """What a metrics-only run keeps: the scenario, its metrics and whether it diverged."""
 
     scenario: Scenario
@@ -238,19 +237,6 @@ class RunSummary:
     def diverged(self) -> bool:
         """Whether the run diverged (a non-finite value or a state beyond ``sim.divergence_bound``)."""
         return self.diverged_at is not None
-
-    def metrics(self) -> dict:
-        """The metrics of SPEC section 4 (see :mod:`fuzzyftc.metrics`)."""
-        return metrics_dict(
-            self.scenario,
-            self.plant,
-            *self.accumulators,
-            self.samples,
-            self.diverged_at,
-            self.final_states,
-            self.outcome,
-            self.failure,
-        )
 
 
 def metrics_frame(results) -> pd.DataFrame:
