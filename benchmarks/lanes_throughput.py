@@ -68,7 +68,7 @@ def child_throughput(runs: int, workers: int, lanes: bool, repeats: int, express
     rmse = results[0].metrics()["outputs"]["y1"]["rmse"]
     return {"runs": runs, "workers": workers, "lanes": lanes, "expressions": expressions or "interpreted",
             "seconds": best, "runs_per_second": runs / best,
-            "single_kernel_s": single, "first_rmse_y1": rmse, "package": str(Path(fuzzyftc.__file__).parent)}
+            "single_kernel_s": single, "first_rmse_y1": rmse}
 
 
 def run_child(args: list[str], pythonpath: str | None = None) -> dict:
