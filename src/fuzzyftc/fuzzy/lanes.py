@@ -94,6 +94,43 @@ def pack_lanes(approximators) -> FuzzyLanes:
     )
 
 
+# Eight lanes as a tuple: every lane's load is issued before any store, so that LLVM's SLP
+# vectoriser may pack them without proving that the arrays do not overlap.
+@numba.njit(cache=True, inline="always")
+def _row(a, i):
+    return (a[i, 0], a[i, 1], a[i, 2], a[i, 3], a[i, 4], a[i, 5], a[i, 6], a[i, 7])
+
+
+@numba.njit(cache=True, inline="always")
+def _row3(a, j, l):
+    return (a[j, l, 0], a[j, l, 1], a[j, l, 2], a[j, l, 3], a[j, l, 4], a[j, l, 5], a[j, l, 6], a[j, l, 7])
+
+
+@numba.njit(cache=True, inline="always")
+def _put(a, i, t):
+    a[i, 0], a[i, 1], a[i, 2], a[i, 3], a[i, 4], a[i, 5], a[i, 6], a[i, 7] = t
+
+
+@numba.njit(cache=True, inline="always")
+def _mul8(c, x):
+    return (c[0] * x[0], c[1] * x[1], c[2] * x[2], c[3] * x[3], c[4] * x[4], c[5] * x[5], c[6] * x[6], c[7] * x[7])
+
+
+@numba.njit(cache=True, inline="always")
+def _fma8(c, x, y):
+    f = fused_multiply_add
+    return (
+        f(c[0], x[0], y[0]),
+        f(c[1], x[1], y[1]),
+        f(c[2], x[2], y[2]),
+        f(c[3], x[3], y[3]),
+        f(c[4], x[4], y[4]),
+        f(c[5], x[5], y[5]),
+        f(c[6], x[6], y[6]),
+        f(c[7], x[7], y[7]),
+    )
+
+
 @numba.njit(cache=True, inline="always")
 def lanes_memberships(fl, stage):
     """:func:`~fuzzyftc.fuzzy.basis.normalized_memberships` of every run, into ``memberships[stage]``."""
@@ -143,23 +180,23 @@ def lanes_rule_products(fl, stage):
         m = fl.n_sets[j]
         for l in range(m - 1, -1, -1):  # block 0 overwrites the old vector itself, so it goes last
             base = numba.uint64(l * size)
+            c = _row3(mu, j, l)
             for a in range(numba.uint64(size)):
-                for v in range(LANES):
-                    out[base + a, v] = out[a, v] * mu[j, l, v]
+                _put(out, base + a, _mul8(_row(out, a), c))
         size *= m
 
 
 @numba.njit(cache=True, inline="always")
 def _lanes_contract_block(mu, j, m, values, source, block, out, target):
     """:func:`~fuzzyftc.fuzzy.basis._contract_block` of every run: the terms in the order of ``l``."""
+    c = _row3(mu, j, 0)
     for a in range(block):
-        for v in range(LANES):
-            out[target + a, v] = mu[j, 0, v] * values[source + a, v]
+        _put(out, target + a, _mul8(c, _row(values, source + a)))
     for l in range(1, m):
         offset = source + l * block
+        c = _row3(mu, j, l)
         for a in range(block):
-            for v in range(LANES):
-                out[target + a, v] = fused_multiply_add(mu[j, l, v], values[offset + a, v], out[target + a, v])
+            _put(out, target + a, _fma8(c, _row(values, offset + a), _row(out, target + a)))
 
 
 @numba.njit(cache=True, inline="always")
@@ -250,12 +287,26 @@ def lanes_advance(fl, approximators, weights):
             for m in range(4):
                 for v in range(LANES):
                     fl.coefficients[m, v] = fl.step[m, v] * fl.memberships[m, last, l, v]
-            k0, k1, k2, k3 = fl.coefficients[0], fl.coefficients[1], fl.coefficients[2], fl.coefficients[3]
+            k0, k1, k2, k3 = (
+                _row(fl.coefficients, 0),
+                _row(fl.coefficients, 1),
+                _row(fl.coefficients, 2),
+                _row(fl.coefficients, 3),
+            )
+            scale = (
+                fl.scale[0],
+                fl.scale[1],
+                fl.scale[2],
+                fl.scale[3],
+                fl.scale[4],
+                fl.scale[5],
+                fl.scale[6],
+                fl.scale[7],
+            )
             base = numba.uint64(l) * block
             for a in range(block):
-                for v in range(LANES):
-                    t = k0[v] * p0[a, v]
-                    t = fused_multiply_add(k1[v], p1[a, v], t)
-                    t = fused_multiply_add(k2[v], p2[a, v], t)
-                    t = fused_multiply_add(k3[v], p3[a, v], t)
-                    theta[base + a, v] = fused_multiply_add(fl.scale[v], theta[base + a, v], t)
+                t = _mul8(k0, _row(p0, a))
+                t = _fma8(k1, _row(p1, a), t)
+                t = _fma8(k2, _row(p2, a), t)
+                t = _fma8(k3, _row(p3, a), t)
+                _put(theta, base + a, _fma8(scale, _row(theta, base + a), t))
