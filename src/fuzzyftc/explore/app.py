@@ -28,7 +28,7 @@ from typing import Any, cast, get_args, get_origin
 
 import pandas  # noqa: F401  (metrics_frame's; imported here, not at the first run's metrics)
 import panel as pn
-from bokeh.models import Div
+from panel.models import HTML
 from pydantic import BaseModel
 
 from ..controllers import DEFAULT_KIND, controller_kinds, get_controller
@@ -132,6 +132,31 @@ def _format_metric(value: Any) -> str:
     return str(value)
 
 
+class LiveMarkup:
+    """HTML text that changes at every run, as a bare markup model (Panel's ``HTML``).
+
+    A Bokeh ``Div`` whose text changes makes BokehJS lay out the whole page again (each of the
+    eight panels measures its axes and legends, ~30 ms per update here); Panel's ``HTML`` model
+    replaces its inner HTML and leaves the layout to the browser.
+
+    Parameters
+    ----------
+    **options
+        The model's properties (``css_classes``, ``styles``, ...).
+    """
+
+    def __init__(self, **options):
+        self.model = HTML(text="", run_scripts=False, **options)
+
+    @property
+    def text(self) -> str:
+        return html.unescape(self.model.text)
+
+    @text.setter
+    def text(self, markup: str) -> None:
+        self.model.text = html.escape(markup)  # the model holds escaped markup (as Panel's panes send it)
+
+
 def _guarded(method):
     """An edit's handler that reports what it raised instead of leaving the tab half updated."""
 
@@ -178,10 +203,11 @@ class Explorer:
             label="compare with a second controller (B)", value=compare is not None, css_classes=["explore-compare"]
         )
         self.compare.param.watch(lambda event: self._refresh(), "value")
-        # the status and the metrics change at every run: Bokeh Divs, whose text changes cost the
-        # server nothing (a Panel pane's update walks the whole document's models, ~0.1 s here)
-        self.status = Div(
-            text="", css_classes=["explore-status"], sizing_mode="stretch_width", styles={"font-size": "13px"}
+        # the status and the metrics change at every run: bare markup models, whose text changes
+        # cost the server nothing (a Panel pane's update walks the whole document's models,
+        # ~0.1 s here) and the browser only new inner HTML (see LiveMarkup)
+        self.status = LiveMarkup(
+            css_classes=["explore-status"], sizing_mode="stretch_width", styles={"font-size": "13px"}
         )
         self.general = MessageSlot("A", "general", message_pane("general"), pn.Column(sizing_mode="stretch_width"))
         self.progress = pn.indicators.Progress(
@@ -192,8 +218,7 @@ class Explorer:
         )
         self.cancel.on_click(lambda event: self.cancel_runs())
         self._poll = pn.state.add_periodic_callback(self._show_progress, period=200, start=False)
-        self.metrics = Div(
-            text="",
+        self.metrics = LiveMarkup(
             css_classes=["explore-metrics"],
             sizing_mode="stretch_width",
             styles={"font-size": "12px", "overflow-y": "auto", "max-height": "420px"},
@@ -378,7 +403,14 @@ class Explorer:
         except ScenarioError as exc:
             control.set_message(str(exc).removeprefix(f"{LABEL}: "))
             return
-        self._refresh(rebuild=(target, rebuild) if rebuild else None)
+        # on the server's next tick, once the browser's message is answered: the new data then
+        # goes out at once (while a message is being handled its socket is locked, and Panel
+        # retries writing what the handler changed every 10 ms); without a server, now
+        pn.state.execute(partial(self._apply_edit, (target, rebuild) if rebuild else None), schedule=True)
+
+    @_guarded
+    def _apply_edit(self, rebuild: tuple[str, str] | None) -> None:
+        self._refresh(rebuild=rebuild)
 
     def _fresh_item(self, key: str, index: int, kind: str) -> None:
         """A list entry of another kind keeps the fields the new kind takes, as a new controller
@@ -506,6 +538,7 @@ class Explorer:
         if not self.compare.value and self.results["B"] is not None:
             self.results["B"], self.shown["B"] = None, None
             self.figure.show_run("B", None)
+            self.figure.fit_ranges()
             self._show_metrics()
         if stale:
             self._start(stale)
@@ -616,6 +649,7 @@ class Explorer:
             if label == "A":
                 self.figure.show_reference(result)
                 self.figure.show_settings(result.scenario)
+        self.figure.fit_ranges()
         self._show_metrics()
         self._show_status()
         self._name_exports()
@@ -719,11 +753,11 @@ class Explorer:
         )
         main = pn.Column(
             header,
-            pn.pane.Bokeh(self.status, sizing_mode="stretch_width"),
+            pn.pane.Bokeh(self.status.model, sizing_mode="stretch_width"),
             self.general.holder,
             self.plot,
             pn.Card(
-                pn.pane.Bokeh(self.metrics, sizing_mode="stretch_width"),
+                pn.pane.Bokeh(self.metrics.model, sizing_mode="stretch_width"),
                 title="metrics (SPEC 4; see fuzzyftc.metrics)",
                 sizing_mode="stretch_width",
                 css_classes=["explore-metrics-card"],

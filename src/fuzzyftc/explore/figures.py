@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import math
 import string
+from collections import defaultdict
+from functools import partial
 
 import numpy as np
 from bokeh.layouts import gridplot
-from bokeh.models import BoxAnnotation, ColumnDataSource, Span
+from bokeh.models import BoxAnnotation, ColumnDataSource, Legend, LegendItem, NoOverlap, Range1d, Span
 
 #: Samples per signal sent to the browser; a longer run is drawn as a min-max envelope of
 #: this many points, so that peaks and chattering stay visible.
@@ -57,6 +59,27 @@ def envelope(t: np.ndarray, columns: dict[str, np.ndarray], max_points: int = MA
         second = np.where(low <= high, block[rows, high], block[rows, low])
         out[name] = np.column_stack([first, second]).ravel()
     return t_out, out
+
+
+def _follow_visible(lines: list, attr: str, old: bool, new: bool) -> None:
+    """A legend proxy was shown or hidden (a click on its entry): so are the lines it stands for."""
+    for line in lines:
+        line.visible = new
+
+
+def data_extent(arrays: list[np.ndarray], padding: float = 0.1, default_span: float = 2.0):
+    """``(start, end)`` of a range showing the finite values of ``arrays``, as BokehJS's
+    ``DataRange1d`` pads them (``range_padding`` 0.1 of the span, split between both ends; a
+    span of ``default_span`` around a constant); None when there is no finite value."""
+    finite = [values[np.isfinite(values)] for values in arrays]
+    finite = [values for values in finite if values.size]
+    if not finite:
+        return None
+    low = float(min(values.min() for values in finite))
+    high = float(max(values.max() for values in finite))
+    span = default_span + 0.001 if high == low else (high - low) * (1.0 + padding)
+    center = (high + low) / 2.0
+    return center - span / 2.0, center + span / 2.0
 
 
 def run_columns(result) -> dict[str, np.ndarray]:
@@ -118,11 +141,18 @@ class EightPanels:
         self.fault_spans: list[Span] = []
         self.bands: list[BoxAnnotation] = []
         self.renderers: dict[str, list] = {label: [] for label in RUN_STYLE}
+        self.proxies: dict[str, list] = {}  # legend entry -> its proxy line in each row
         letters = iter(string.ascii_uppercase)
         rows = []
-        x_range = None
+        self.x_range = Range1d(0.0, 1.0)  # shared by the panels; every range is fitted here (fit_ranges)
+        #: each range with the (source, column) pairs it must show
+        self.extents: list[tuple[Range1d, list[tuple[ColumnDataSource, str]]]] = [
+            (self.x_range, [(self.sources[label], "t") for label in RUN_STYLE])
+        ]
+        self._fitted: dict[str, tuple[float, float]] = {}  # range id -> what fit_ranges set last
         for row in ("y", "v", "e", "u"):
             panels: list = []
+            legend: dict[str, list] = defaultdict(list)  # entry -> the row's lines it stands for
             for i in range(q):
                 n = i + 1
                 off = plant.offsets[i]
@@ -130,9 +160,15 @@ class EightPanels:
                 if row == "v" and plant.orders[i] < 2:
                     panels.append(None)
                     continue
-                shared: dict = {"x_range": x_range} if x_range is not None else {}
-                fig = figure(width=width, height=height, tools="pan,box_zoom,wheel_zoom,reset,save", **shared)
-                x_range = fig.x_range
+                fig = figure(
+                    width=width,
+                    height=height,
+                    tools="pan,box_zoom,wheel_zoom,reset,save",
+                    x_range=self.x_range,
+                    y_range=Range1d(0.0, 1.0),
+                )
+                shown: list[tuple[ColumnDataSource, str]] = []
+                self.extents.append((fig.y_range, shown))
                 name = {
                     "y": plant.state_names[off],
                     "v": plant.state_names[off + 1] if plant.orders[i] > 1 else "",
@@ -149,15 +185,11 @@ class EightPanels:
                 }[row]
                 if row in ("y", "v"):
                     reference = f"yd{n}" if row == "y" else f"ydd{n}"
-                    fig.line(
-                        "t",
-                        reference,
-                        source=self.reference,
-                        color=REFERENCE_COLOR,
-                        line_dash="dashed",
-                        line_width=1.2,
-                        legend_label="desired",
+                    drawn = fig.line(
+                        "t", reference, source=self.reference, color=REFERENCE_COLOR, line_dash="dashed", line_width=1.2
                     )
+                    legend["desired"].append(drawn)
+                    shown.append((self.reference, reference))
                 if row == "e":
                     band = BoxAnnotation(bottom=-0.05, top=0.05, fill_color="#2ca02c", fill_alpha=0.12)
                     fig.add_layout(band)
@@ -166,29 +198,17 @@ class EightPanels:
                 for label, style in RUN_STYLE.items():
                     source = self.sources[label]
                     column = {"y": f"y{n}", "v": f"v{n}", "e": f"e{n}", "u": f"u{n}"}[row]
-                    drawn = [
-                        fig.line(
-                            "t",
-                            column,
-                            source=source,
-                            color=style["color"],
-                            line_width=1.1,
-                            legend_label=f"{label} commanded" if row == "u" else label,
-                        )
-                    ]
+                    drawn = fig.line("t", column, source=source, color=style["color"], line_width=1.1)
+                    legend[f"{label} commanded" if row == "u" else label].append(drawn)
+                    self.renderers[label].append(drawn)
+                    shown.append((source, column))
                     if row == "u":
-                        drawn.append(
-                            fig.line(
-                                "t",
-                                f"ua{n}",
-                                source=source,
-                                color=style["applied"],
-                                line_width=1.0,
-                                alpha=0.85,
-                                legend_label=f"{label} applied",
-                            )
+                        drawn = fig.line(
+                            "t", f"ua{n}", source=source, color=style["applied"], line_width=1.0, alpha=0.85
                         )
-                    self.renderers[label].extend(drawn)
+                        legend[f"{label} applied"].append(drawn)
+                        self.renderers[label].append(drawn)
+                        shown.append((source, f"ua{n}"))
                 span = Span(
                     location=0.0,
                     dimension="height",
@@ -199,19 +219,51 @@ class EightPanels:
                 )
                 fig.add_layout(span)
                 self.fault_spans.append(span)
-                # one legend per row (drawing a legend is a good part of a panel's redraw)
-                fig.legend.visible = i == 0
-                fig.legend.location = "top_right"
-                fig.legend.click_policy = "hide"
-                fig.legend.label_text_font_size = "8pt"
-                fig.legend.background_fill_alpha = 0.6
-                fig.legend.spacing = 0
-                fig.legend.padding = 2
                 if row == "u":
                     fig.xaxis.axis_label = "t [s]"
+                # tick labels along the axis: the axis is then as wide as a line of text whatever
+                # the numbers, and new data does not make BokehJS lay out the page again (~50 ms)
+                fig.yaxis.major_label_orientation = "vertical"
+                fig.yaxis.major_label_policy = NoOverlap()
+                fig.yaxis.ticker.desired_num_ticks = 5
                 panels.append(fig)
+            self._add_legend(next(p for p in panels if p is not None), legend)
             rows.append(panels)
         self.layout = gridplot(rows, toolbar_location="right", merge_tools=True)
+
+    def _add_legend(self, fig, entries: dict[str, list]) -> None:
+        """One legend per row, in its first panel, whose entries stand for the lines of the row.
+
+        A legend's entries draw proxies: lines of the same style on a source that never changes.
+        BokehJS re-renders a legend's entries whenever a model they refer to (recursively)
+        changes, so entries of the drawn lines themselves, or a ``js_link`` to them, would be
+        rebuilt at every new run (~6 ms per update here). Clicking an entry hides its proxy, and
+        the server hides the lines it stands for.
+        """
+        items = []
+        for name, lines in entries.items():
+            glyph = lines[0].glyph
+            proxy = fig.line(
+                [math.nan],  # one point (BokehJS draws no legend glyph for a renderer without data), not drawn
+                [math.nan],
+                color=glyph.line_color,
+                line_dash=glyph.line_dash,
+                line_width=glyph.line_width,
+                alpha=glyph.line_alpha,
+            )
+            proxy.on_change("visible", partial(_follow_visible, lines))
+            self.proxies[name] = self.proxies.get(name, []) + [proxy]
+            items.append(LegendItem(label=name, renderers=[proxy]))
+        legend = Legend(
+            items=items,
+            location="top_right",
+            click_policy="hide",
+            label_text_font_size="8pt",
+            background_fill_alpha=0.6,
+            spacing=0,
+            padding=2,
+        )
+        fig.add_layout(legend)
 
     def show_run(self, label: str, result) -> None:
         """Draw ``result`` as run ``label`` (None: clear it)."""
@@ -229,6 +281,25 @@ class EightPanels:
             return
         self.reference.data = columns
 
+    def fit_ranges(self) -> None:
+        """Fit every axis to the data it shows, as a ``DataRange1d`` would in the browser.
+
+        Fitted here, the ranges arrive with the data: the browser neither computes them nor sends
+        them back (eight messages per update). A range the user has zoomed or panned (it no longer
+        holds what was set last) keeps their view; the reset tool returns to the data's extent.
+        """
+        for axis, columns in self.extents:
+            arrays = [np.asarray(source.data[column], dtype=float) for source, column in columns]
+            extent = data_extent(arrays)
+            if extent is None:
+                continue
+            shown = (axis.start, axis.end)
+            automatic = shown in (self._fitted.get(axis.id, (0.0, 1.0)), (axis.reset_start, axis.reset_end))
+            axis.reset_start, axis.reset_end = extent
+            if automatic:
+                axis.start, axis.end = extent
+                self._fitted[axis.id] = extent
+
     def show_settings(self, scenario) -> None:
         """The fault time (a dotted vertical line) and the recovery band of ``scenario``."""
         fault_time = scenario.metrics.fault_time
@@ -241,5 +312,9 @@ class EightPanels:
             box.bottom, box.top = -band, band
 
     def show_compare(self, visible: bool) -> None:
+        for name, proxies in self.proxies.items():
+            if name.startswith("B"):
+                for proxy in proxies:
+                    proxy.visible = visible
         for renderer in self.renderers["B"]:
             renderer.visible = visible
