@@ -24,7 +24,7 @@ from fuzzyftc.cli import app
 from fuzzyftc.controllers import SWITCHING, controller_kinds, get_controller
 from fuzzyftc.explore.app import Explorer, message_key
 from fuzzyftc.explore.controls import NumberSlider, field_kind, read_text, slider_bounds, toml_text
-from fuzzyftc.explore.figures import envelope, run_columns
+from fuzzyftc.explore.figures import MAX_POINTS, EightPanels, data_extent, envelope, run_columns
 from fuzzyftc.metrics import to_json_ready
 from fuzzyftc.scenarios import model
 from fuzzyftc.scenarios.loader import parse_overrides, read_scenario
@@ -135,8 +135,16 @@ def test_envelope_keeps_every_extreme_and_short_runs_whole():
     y[12345] = 7.0  # one spike
     t_out, columns = envelope(t, {"y": y}, max_points=1000)
     assert t_out.size <= 1000 and columns["y"].size == t_out.size
-    assert columns["y"].max() == 7.0 and columns["y"].min() == y[: t_out.size // 2 * 40].min()
-    assert np.all(np.diff(t_out) >= 0)
+    assert columns["y"].max() == 7.0 and columns["y"].min() == y.min()  # every sample's extremes
+    assert np.all(np.diff(t_out) >= 0) and t_out[0] == t[0] and t_out[-1] == t[-1]
+    # buckets of 41 samples (20001 / 500, rounded up), the last one of the 34 left over
+    width, rest = 41, 34
+    assert t.size % width == rest
+    assert t_out.size == 2 * math.ceil(t.size / width)
+    assert np.array_equal(t_out[:4], [t[0], t[width - 1], t[width], t[2 * width - 1]])
+    spike = 12345 // width
+    assert 7.0 in columns["y"][2 * spike : 2 * spike + 2]
+    assert sorted(columns["y"][-2:]) == [y[-rest:].min(), y[-rest:].max()]
     short_t, short = envelope(t[:500], {"y": y[:500]}, max_points=1000)
     assert short_t is not None and np.array_equal(short["y"], y[:500])
 
@@ -201,7 +209,13 @@ def _set_number(page, key, value):
 def test_slider_redraws_the_plots_and_metrics_as_simulate_gives_them(browser, explorer_url):
     page = driver.open_explorer(browser, explorer_url)
     base = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3"))
-    assert np.array_equal(driver.source_column(page, "trace-A", "y1"), base.x[:, 0])
+    # the browser gets each signal's min-max envelope (figures.envelope, two points per pixel
+    # column): the extremes of every sample, at the first and last time of each bucket
+    plotted = driver.source_column(page, "trace-A", "y1")
+    assert np.array_equal(plotted, run_columns(base)["y1"])
+    assert len(plotted) <= MAX_POINTS < base.t.size
+    assert max(plotted) == base.x[:, 0].max() and min(plotted) == base.x[:, 0].min()
+    assert driver.source_column(page, "trace-A", "t")[-1] == base.t[-1]
     before = _metrics_table(page)
     _assert_table_matches(before, 0, base)
 
@@ -241,7 +255,7 @@ def test_an_invalid_expression_shows_the_schemas_message(browser, explorer_url):
     _wait_for_new_data(page, y1[-1])
     assert not message.is_visible()
     expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.2.ubar": "(4 + x11)*cos(2*t)"}))
-    assert np.array_equal(driver.source_column(page, "trace-A", "y1"), expected.x[:, 0])
+    assert np.array_equal(driver.source_column(page, "trace-A", "y1"), run_columns(expected)["y1"])
     page.close()
 
 
@@ -285,7 +299,7 @@ def test_two_tabs_keep_their_own_scenarios(browser, explorer_url):
     first.wait_for_timeout(300)
     for page, bias in ((first, 1.0), (second, 5.0)):
         expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.0.value": bias}))
-        assert np.array_equal(driver.source_column(page, "trace-A", "y1"), expected.x[:, 0]), bias
+        assert np.array_equal(driver.source_column(page, "trace-A", "y1"), run_columns(expected)["y1"]), bias
         assert page.locator(f"{driver.SLIDER} input").first.input_value() in (str(bias), f"{bias:g}")
     first.close()
     second.close()
@@ -321,3 +335,34 @@ def test_update_latency_is_measured_and_printed(browser, explorer_url):
           f"{', '.join(f'{v:.0f}' for v in latencies)} ms; median {statistics.median(latencies):.0f} ms")
     assert len(latencies) == 6 and all(v > 0 for v in latencies)
     page.close()
+
+
+def test_ranges_are_fitted_on_the_server_as_bokehs_datarange1d_pads_them():
+    # DataRange1d's defaults: a tenth of the span added, split between both ends; 2 around a constant
+    assert data_extent([np.array([0.0, 10.0]), np.array([np.nan, np.inf, 4.0])]) == pytest.approx((-0.5, 10.5))
+    assert data_extent([np.array([3.0, 3.0])]) == pytest.approx((3 - 1.0005, 3 + 1.0005))
+    assert data_extent([np.array([np.nan]), np.array([])]) is None
+    result = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3"))
+    other = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"controller.kind": "pid"}))
+    panels = EightPanels(result.plant)
+    panels.show_run("A", result)
+    panels.show_reference(result)
+    panels.fit_ranges()
+    x_range, _ = panels.extents[0]
+    assert (x_range.start, x_range.end) == pytest.approx((-1.0, 21.0))  # t from 0 to 20 s
+    y_range, shown = panels.extents[1]  # panel (A): y1 against y_d1, with runs A and B
+    assert {column for _, column in shown} == {"yd1", "y1"}
+    low, high = min(result.x[:, 0].min(), result.yd[:, 0].min()), max(result.x[:, 0].max(), result.yd[:, 0].max())
+    assert (y_range.start, y_range.end) == pytest.approx((low - 0.05 * (high - low), high + 0.05 * (high - low)))
+    # a range the user zoomed keeps its view, with the reset tool going to the new data's extent
+    y_range.start, y_range.end = -0.1, 0.1
+    panels.show_run("B", other)
+    panels.fit_ranges()
+    low, high = min(low, other.x[:, 0].min()), max(high, other.x[:, 0].max())
+    assert (y_range.start, y_range.end) == (-0.1, 0.1)
+    assert (y_range.reset_start, y_range.reset_end) == pytest.approx((low - 0.05 * (high - low), high + 0.05 * (high - low)))
+    y_range.start, y_range.end = y_range.reset_start, y_range.reset_end  # what the reset tool does
+    panels.show_run("B", None)
+    panels.fit_ranges()  # fitted again
+    assert y_range.end == pytest.approx(max(result.x[:, 0].max(), result.yd[:, 0].max()) + 0.05 * (
+        max(result.x[:, 0].max(), result.yd[:, 0].max()) - min(result.x[:, 0].min(), result.yd[:, 0].min())))

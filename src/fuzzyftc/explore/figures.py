@@ -19,9 +19,15 @@ import numpy as np
 from bokeh.layouts import gridplot
 from bokeh.models import BoxAnnotation, ColumnDataSource, Legend, LegendItem, NoOverlap, Range1d, Span
 
-#: Samples per signal sent to the browser; a longer run is drawn as a min-max envelope of
-#: this many points, so that peaks and chattering stay visible.
-MAX_POINTS = 4000
+#: Width of one panel in pixels (its plotting area is narrower: the axes take the rest).
+PANEL_WIDTH = 500
+#: Samples per signal sent to the browser: two per pixel column of a panel. A longer run is drawn
+#: as a min-max envelope of this many points, so that peaks and chattering stay visible; a panel
+#: cannot show more (zooming in shows the envelope; the exports hold every sample).
+MAX_POINTS = 2 * PANEL_WIDTH
+#: Width of every line in pixels: Skia rasterises a stroke of at most one pixel as a hairline,
+#: several times faster than a wider one (~15 ms less per update for the eight panels here).
+LINE_WIDTH = 1.0
 
 RUN_STYLE = {  # line colours: commanded and applied torque, and the signals of each run
     "A": {"color": "#1f77b4", "applied": "#ff7f0e"},
@@ -34,8 +40,9 @@ def envelope(t: np.ndarray, columns: dict[str, np.ndarray], max_points: int = MA
     """Shorten ``(K,)`` signals to at most ``max_points`` samples for drawing.
 
     Up to ``max_points`` samples are returned unchanged. Beyond, the samples are cut into
-    ``max_points // 2`` buckets of equal length, and each bucket is drawn as two points at its
-    first and last time: its minimum and its maximum, in the order they occur.
+    buckets of ``ceil(K / (max_points // 2))`` consecutive samples (the last one may be shorter),
+    and each bucket is drawn as two points at its first and last time: its minimum and its
+    maximum, in the order they occur. Every sample's extremes are kept, the last sample's time too.
 
     Returns
     -------
@@ -46,15 +53,15 @@ def envelope(t: np.ndarray, columns: dict[str, np.ndarray], max_points: int = MA
     if count <= max_points:
         return t, columns
     width = math.ceil(count / (max_points // 2))
-    buckets = count // width  # the samples past the last full bucket are dropped (< width)
-    used = buckets * width
-    times = t[:used].reshape(buckets, width)
+    buckets = math.ceil(count / width)
+    pad = buckets * width - count  # the last bucket repeats its last sample (extremes unchanged)
+    times = np.pad(t, (0, pad), mode="edge").reshape(buckets, width)
     t_out = np.column_stack([times[:, 0], times[:, -1]]).ravel()
+    rows = np.arange(buckets)
     out = {}
     for name, values in columns.items():
-        block = values[:used].reshape(buckets, width)
+        block = np.pad(values, (0, pad), mode="edge").reshape(buckets, width)
         low, high = np.argmin(block, axis=1), np.argmax(block, axis=1)
-        rows = np.arange(buckets)
         first = np.where(low <= high, block[rows, low], block[rows, high])
         second = np.where(low <= high, block[rows, high], block[rows, low])
         out[name] = np.column_stack([first, second]).ravel()
@@ -120,7 +127,7 @@ class EightPanels:
         Size of one panel in pixels.
     """
 
-    def __init__(self, plant, width: int = 500, height: int = 185):
+    def __init__(self, plant, width: int = PANEL_WIDTH, height: int = 185):
         from bokeh.plotting import figure
 
         self.plant = plant
@@ -186,7 +193,12 @@ class EightPanels:
                 if row in ("y", "v"):
                     reference = f"yd{n}" if row == "y" else f"ydd{n}"
                     drawn = fig.line(
-                        "t", reference, source=self.reference, color=REFERENCE_COLOR, line_dash="dashed", line_width=1.2
+                        "t",
+                        reference,
+                        source=self.reference,
+                        color=REFERENCE_COLOR,
+                        line_dash="dashed",
+                        line_width=LINE_WIDTH,
                     )
                     legend["desired"].append(drawn)
                     shown.append((self.reference, reference))
@@ -198,13 +210,13 @@ class EightPanels:
                 for label, style in RUN_STYLE.items():
                     source = self.sources[label]
                     column = {"y": f"y{n}", "v": f"v{n}", "e": f"e{n}", "u": f"u{n}"}[row]
-                    drawn = fig.line("t", column, source=source, color=style["color"], line_width=1.1)
+                    drawn = fig.line("t", column, source=source, color=style["color"], line_width=LINE_WIDTH)
                     legend[f"{label} commanded" if row == "u" else label].append(drawn)
                     self.renderers[label].append(drawn)
                     shown.append((source, column))
                     if row == "u":
                         drawn = fig.line(
-                            "t", f"ua{n}", source=source, color=style["applied"], line_width=1.0, alpha=0.85
+                            "t", f"ua{n}", source=source, color=style["applied"], line_width=LINE_WIDTH, alpha=0.85
                         )
                         legend[f"{label} applied"].append(drawn)
                         self.renderers[label].append(drawn)
