@@ -26,7 +26,6 @@ from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any, cast, get_args, get_origin
 
-import pandas  # noqa: F401  (metrics_frame's; imported here, not at the first run's metrics)
 import panel as pn
 from panel.models import HTML
 from pydantic import BaseModel
@@ -35,8 +34,9 @@ from ..controllers import DEFAULT_KIND, controller_kinds, get_controller
 from ..plants import get_plant
 from ..scenarios.loader import ScenarioError, apply_overrides, dump_scenario, scenario_to_dict, validate_scenario
 from ..scenarios.model import ACTUATOR_FAULT_FIELDS, ActuatorFaultConfig, Scenario
-from ..simulation import RunControl, metrics_frame
+from ..simulation import RunControl
 from ..simulation.engine import compile_scenario, run_compiled
+from ..simulation.result import metrics_row
 from .controls import FieldControl, MessageSlot, field_default, make_control, message_pane
 from .figures import EightPanels
 
@@ -668,13 +668,14 @@ class Explorer:
         if not runs:
             self.metrics.text = ""
             return
-        records = metrics_frame(list(runs.values())).drop(columns="scenario").to_dict("records")
+        records = [metrics_row(result) for result in runs.values()]  # metrics_frame's rows, without pandas
+        keys = [key for key in dict.fromkeys(key for record in records for key in record) if key != "scenario"]
         head = "".join(f"<th>{html.escape(name)}</th>" for name in runs)
         body = "".join(
             f"<tr><th>{html.escape(key)}</th>"
-            + "".join(f"<td>{_format_metric(row[key])}</td>" for row in records)
+            + "".join(f"<td>{_format_metric(row.get(key))}</td>" for row in records)  # none: another kind's
             + "</tr>"
-            for key in records[0]
+            for key in keys
         )
         outcomes = "".join(f"<td>{r.outcome}</td>" for r in runs.values())
         self.metrics.text = (

@@ -215,16 +215,16 @@ class FieldControl:
             return  # a number control cannot show "none"; it keeps its last number
         if self.kind == "choice" and value not in self.widget.options:
             return
+        if self.kind not in ("number", "integer", "choice"):
+            text = value if self.kind == "text" else toml_text(value)
+            value = value if self.kind == "expression" and isinstance(value, str) else text
+        if self.widget.value == value and getattr(self.widget, "value_input", value) == value:
+            return  # shown already (the explorer shows every resolved default after each edit)
         self._quiet = True
         try:
-            if self.kind in ("number", "integer", "choice"):
-                self.widget.value = value
-            else:
-                text = value if self.kind == "text" else toml_text(value)
-                if self.kind == "expression" and isinstance(value, str):
-                    text = value
-                self.widget.value = text
-                self.widget.value_input = text
+            self.widget.value = value
+            if self.kind not in ("number", "integer", "choice"):
+                self.widget.value_input = value
         finally:
             self._quiet = False
 

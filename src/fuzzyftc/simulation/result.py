@@ -249,23 +249,26 @@ class RunSummary:
         )
 
 
+def metrics_row(result) -> dict:
+    """A run's row of :func:`metrics_frame` as a dict: the scenario name, ``outcome``, ``bounded``,
+    ``diverged_at``, ``failure`` and every metric as ``<output or input>.<metric>``."""
+    m = result.metrics()
+    row = {
+        "scenario": m["scenario"],
+        "outcome": m["outcome"],
+        "bounded": m["bounded"],
+        "diverged_at": m["diverged_at"],
+        "failure": m["failure"],
+    }
+    for group in ("outputs", "inputs"):
+        for name, values in m[group].items():
+            row.update({f"{name}.{key}": value for key, value in values.items()})
+    return row
+
+
 def metrics_frame(results) -> pd.DataFrame:
     """One row per run: the scenario name, ``outcome``, ``bounded``, ``diverged_at``, ``failure`` and
     every metric as ``<output or input>.<metric>`` (e.g. ``y1.rmse``, ``u2.chattering``)."""
     import pandas as pd
 
-    rows = []
-    for result in results:
-        m = result.metrics()
-        row = {
-            "scenario": m["scenario"],
-            "outcome": m["outcome"],
-            "bounded": m["bounded"],
-            "diverged_at": m["diverged_at"],
-            "failure": m["failure"],
-        }
-        for group in ("outputs", "inputs"):
-            for name, values in m[group].items():
-                row.update({f"{name}.{key}": value for key, value in values.items()})
-        rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame([metrics_row(result) for result in results])
