@@ -249,6 +249,7 @@ class Explorer:
         self._validate()
         self.figure = EightPanels(get_plant(self.valid["A"].plant.name if self.valid["A"] else "two-pendulums"))
         self.plot = pn.pane.Bokeh(self.figure.layout, sizing_mode="fixed")
+        self.legend = pn.pane.Bokeh(self.figure.legend, sizing_mode="fixed")  # the panels' legend, above them
         self.section_tabs = self._build_sections()
         self._route()
         pn.state.onload(self._refresh)
@@ -529,6 +530,7 @@ class Explorer:
         if scenario is not None and scenario.plant.name != self.figure.plant.name:
             self.figure = EightPanels(get_plant(scenario.plant.name))
             self.plot.object = self.figure.layout
+            self.legend.object = self.figure.legend
             self.shown = dict.fromkeys(RUNS)
         self.figure.show_compare(self.compare.value)
         if not self.compare.value:
@@ -756,6 +758,7 @@ class Explorer:
             header,
             pn.pane.Bokeh(self.status.model, sizing_mode="stretch_width"),
             self.general.holder,
+            self.legend,
             self.plot,
             pn.Card(
                 pn.pane.Bokeh(self.metrics.model, sizing_mode="stretch_width"),

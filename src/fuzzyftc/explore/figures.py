@@ -14,6 +14,7 @@ import math
 import string
 from collections import defaultdict
 from functools import partial
+from typing import Any
 
 import numpy as np
 from bokeh.layouts import gridplot
@@ -148,7 +149,8 @@ class EightPanels:
         self.fault_spans: list[Span] = []
         self.bands: list[BoxAnnotation] = []
         self.renderers: dict[str, list] = {label: [] for label in RUN_STYLE}
-        self.proxies: dict[str, list] = {}  # legend entry -> its proxy line in each row
+        self.proxies: dict[str, Any] = {}  # legend entry -> its proxy line
+        legend: dict[str, list] = defaultdict(list)  # entry -> the lines it stands for, in every panel
         letters = iter(string.ascii_uppercase)
         rows = []
         self.x_range = Range1d(0.0, 1.0)  # shared by the panels; every range is fitted here (fit_ranges)
@@ -159,7 +161,6 @@ class EightPanels:
         self._fitted: dict[str, tuple[float, float]] = {}  # range id -> what fit_ranges set last
         for row in ("y", "v", "e", "u"):
             panels: list = []
-            legend: dict[str, list] = defaultdict(list)  # entry -> the row's lines it stands for
             for i in range(q):
                 n = i + 1
                 off = plant.offsets[i]
@@ -211,7 +212,7 @@ class EightPanels:
                     source = self.sources[label]
                     column = {"y": f"y{n}", "v": f"v{n}", "e": f"e{n}", "u": f"u{n}"}[row]
                     drawn = fig.line("t", column, source=source, color=style["color"], line_width=LINE_WIDTH)
-                    legend[f"{label} commanded" if row == "u" else label].append(drawn)
+                    legend[label].append(drawn)
                     self.renderers[label].append(drawn)
                     shown.append((source, column))
                     if row == "u":
@@ -239,43 +240,61 @@ class EightPanels:
                 fig.yaxis.major_label_policy = NoOverlap()
                 fig.yaxis.ticker.desired_num_ticks = 5
                 panels.append(fig)
-            self._add_legend(next(p for p in panels if p is not None), legend)
             rows.append(panels)
+        self.legend = self._legend_strip(legend, q * width)
         self.layout = gridplot(rows, toolbar_location="right", merge_tools=True)
 
-    def _add_legend(self, fig, entries: dict[str, list]) -> None:
-        """One legend per row, in its first panel, whose entries stand for the lines of the row.
+    def _legend_strip(self, entries: dict[str, list], width: int):
+        """The legend of every panel, as a strip above them: an entry per kind of line.
 
-        A legend's entries draw proxies: lines of the same style on a source that never changes.
-        BokehJS re-renders a legend's entries whenever a model they refer to (recursively)
-        changes, so entries of the drawn lines themselves, or a ``js_link`` to them, would be
-        rebuilt at every new run (~6 ms per update here). Clicking an entry hides its proxy, and
-        the server hides the lines it stands for.
+        Its entries draw proxies, lines of the same style on a source that never changes, in a
+        plot of their own: BokehJS re-renders a legend's entries whenever a model they refer to
+        (recursively) changes, and repaints a plot's every renderer (a forced style
+        recalculation each, ~0.7 ms here) at each change of its data; a legend in the panels
+        would cost both at every new run. Clicking an entry hides its proxy, and the server hides
+        the lines it stands for in every panel.
         """
+        from bokeh.plotting import figure
+
+        strip = figure(
+            width=width,
+            height=30,
+            toolbar_location=None,
+            x_range=Range1d(0.0, 1.0),
+            y_range=Range1d(0.0, 1.0),
+            min_border=0,
+            outline_line_color=None,
+        )
+        strip.axis.visible = False
+        strip.grid.visible = False
         items = []
         for name, lines in entries.items():
             glyph = lines[0].glyph
-            proxy = fig.line(
-                [math.nan],  # one point (BokehJS draws no legend glyph for a renderer without data), not drawn
-                [math.nan],
+            proxy = strip.line(
+                [2.0],  # one point (BokehJS draws no legend glyph for a renderer without data), out of view
+                [2.0],
                 color=glyph.line_color,
                 line_dash=glyph.line_dash,
                 line_width=glyph.line_width,
                 alpha=glyph.line_alpha,
             )
             proxy.on_change("visible", partial(_follow_visible, lines))
-            self.proxies[name] = self.proxies.get(name, []) + [proxy]
+            self.proxies[name] = proxy
             items.append(LegendItem(label=name, renderers=[proxy]))
-        legend = Legend(
-            items=items,
-            location="top_right",
-            click_policy="hide",
-            label_text_font_size="8pt",
-            background_fill_alpha=0.6,
-            spacing=0,
-            padding=2,
+        strip.add_layout(
+            Legend(
+                items=items,
+                location="center_left",
+                orientation="horizontal",
+                click_policy="hide",
+                label_text_font_size="9pt",
+                border_line_color=None,
+                background_fill_alpha=0.0,
+                margin=0,
+                padding=4,
+            )
         )
-        fig.add_layout(legend)
+        return strip
 
     def show_run(self, label: str, result) -> None:
         """Draw ``result`` as run ``label`` (None: clear it)."""
@@ -283,7 +302,14 @@ class EightPanels:
         if result is None:
             source.data = {name: [] for name in source.data}
             return
-        source.data = run_columns(result)
+        columns = run_columns(result)
+        current = source.data
+        if current.keys() == columns.keys() and np.array_equal(current["t"], columns["t"]):
+            # the same times (most edits): the other columns only, as one update of the source
+            # (each column is a message of its own to the browser)
+            current.update({name: values for name, values in columns.items() if name != "t"})
+        else:
+            source.data = columns
 
     def show_reference(self, result) -> None:
         """The reference of ``result``'s samples; sent only when it changed (most edits keep it)."""
@@ -324,9 +350,8 @@ class EightPanels:
             box.bottom, box.top = -band, band
 
     def show_compare(self, visible: bool) -> None:
-        for name, proxies in self.proxies.items():
+        for name, proxy in self.proxies.items():
             if name.startswith("B"):
-                for proxy in proxies:
-                    proxy.visible = visible
+                proxy.visible = visible
         for renderer in self.renderers["B"]:
             renderer.visible = visible
