@@ -7,6 +7,7 @@ benchmarks/explore_latency.py.
 
 import json
 import math
+import re
 import statistics
 import sys
 import tomllib
@@ -285,6 +286,24 @@ def test_exports_rerun_to_the_same_metrics(browser, explorer_url, tmp_path):
     assert np.array_equal(frame["x11"].to_numpy(), expected.x[:, 0])  # CSV floats round-trip exactly
     pd.testing.assert_frame_equal(pd.read_parquet(files["parquet"]), expected.to_pandas())
     assert files["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and files["png"].stat().st_size > 20_000
+    page.close()
+
+
+_VISIBLE = ("(name) => [...Bokeh.documents[Bokeh.documents.length - 1].all_models]"
+            ".filter(m => m.type === 'GlyphRenderer' && m.data_source.name === name).map(m => m.visible)")
+
+
+def test_a_legend_entry_hides_its_lines_in_every_panel(browser, explorer_url):
+    page = driver.open_explorer(browser, explorer_url)
+    entries = page.locator(".bk-Legend .bk-item")
+    assert entries.all_inner_texts() == ["desired", "A", "B", "A applied", "B applied"]
+    assert page.evaluate(_VISIBLE, "trace-A") == [True] * 10  # y, v, e, u and the applied u of 2 subsystems
+    entries.filter(has_text=re.compile("^A$")).click()  # the server hides the lines the entry stands for
+    page.wait_for_function(f"() => ({_VISIBLE})('trace-A').filter(v => !v).length == 8", timeout=10_000)
+    assert sorted(page.evaluate(_VISIBLE, "trace-A")) == [False] * 8 + [True] * 2  # the applied torques stay
+    assert page.evaluate(_VISIBLE, "trace-B") == [True] * 10
+    entries.filter(has_text=re.compile("^A$")).click()
+    page.wait_for_function(f"() => ({_VISIBLE})('trace-A').every(v => v)", timeout=10_000)
     page.close()
 
 
