@@ -7,7 +7,10 @@ when the new data of run A and run B has been applied to the document and a fram
 painted (the first task after the next animation frame). Prints every latency, the median and
 the maximum, and writes benchmarks/results/explore_latency.json.
 
-    python benchmarks/explore_latency.py [--repeats N]
+    python benchmarks/explore_latency.py [--repeats N] [--screenshot PNG]
+
+``--screenshot`` saves the page (1600 x 1000) once its first runs are drawn, before the drags
+(docs/explorer.png is taken so).
 
 The functions are shared with tests/test_explore.py, which drives the same page.
 """
@@ -116,7 +119,7 @@ def measure_latency(page, repeats: int = 8, css: str = SLIDER) -> list[float]:
     return latencies
 
 
-def main(repeats: int) -> dict:
+def main(repeats: int, screenshot: str | None = None) -> dict:
     from playwright.sync_api import sync_playwright
 
     load_before = os.getloadavg()[0]
@@ -125,6 +128,9 @@ def main(repeats: int) -> dict:
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = open_explorer(browser, url)
+            if screenshot:
+                page.wait_for_timeout(1000)  # the metrics table and the legend
+                page.screenshot(path=screenshot)
             latencies = measure_latency(page, repeats)
             browser.close()
     finally:
@@ -145,4 +151,4 @@ def main(repeats: int) -> dict:
 
 if __name__ == "__main__":
     count = int(sys.argv[sys.argv.index("--repeats") + 1]) if "--repeats" in sys.argv else 10
-    main(count)
+    main(count, sys.argv[sys.argv.index("--screenshot") + 1] if "--screenshot" in sys.argv else None)
