@@ -3,9 +3,10 @@
 The panels are those of :mod:`fuzzyftc.plotting`: per subsystem ``i`` (a column), the output
 ``y_i`` against ``y_di``, the velocity ``x_i2`` against ``y_di'``, the tracking error ``e_i`` with
 the recovery band, and the commanded torque ``u_i`` with the applied ``u_i^f``; run A and run B
-(the second controller) are drawn on the same axes. Each run is one ``ColumnDataSource`` named
-``trace-A`` / ``trace-B`` whose data is replaced after every run, so that the browser only
-receives new arrays.
+(the second controller) are drawn on the same axes, with one legend above the panels. Each run
+is one ``ColumnDataSource`` named ``trace-A`` / ``trace-B`` whose columns are replaced after every
+run, so that the browser only receives new arrays: each signal's min-max envelope, two points per
+pixel column (:func:`envelope`), with the axes fitted here (:meth:`EightPanels.fit_ranges`).
 """
 
 from __future__ import annotations
@@ -126,6 +127,13 @@ class EightPanels:
         Fixes the number of columns (one per subsystem) and the units.
     width, height : int
         Size of one panel in pixels.
+
+    Attributes
+    ----------
+    layout : bokeh GridPlot
+        The panels, with their toolbar.
+    legend : bokeh figure
+        The legend of every panel, a strip to show above them.
     """
 
     def __init__(self, plant, width: int = PANEL_WIDTH, height: int = 185):
