@@ -26,17 +26,17 @@ from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any, cast, get_args, get_origin
 
-import pandas  # noqa: F401  (metrics_frame's; imported here, not at the first run's metrics)
 import panel as pn
-from bokeh.models import Div
+from panel.models import HTML
 from pydantic import BaseModel
 
 from ..controllers import DEFAULT_KIND, controller_kinds, get_controller
 from ..plants import get_plant
 from ..scenarios.loader import ScenarioError, apply_overrides, dump_scenario, scenario_to_dict, validate_scenario
 from ..scenarios.model import ACTUATOR_FAULT_FIELDS, ActuatorFaultConfig, Scenario
-from ..simulation import RunControl, metrics_frame
+from ..simulation import RunControl
 from ..simulation.engine import compile_scenario, run_compiled
+from ..simulation.result import metrics_row
 from .controls import FieldControl, MessageSlot, field_default, make_control, message_pane
 from .figures import EightPanels
 
@@ -132,6 +132,31 @@ def _format_metric(value: Any) -> str:
     return str(value)
 
 
+class LiveMarkup:
+    """HTML text that changes at every run, as a bare markup model (Panel's ``HTML``).
+
+    A Bokeh ``Div`` whose text changes makes BokehJS lay out the whole page again (each of the
+    eight panels measures its axes and legends, ~30 ms per update here); Panel's ``HTML`` model
+    replaces its inner HTML and leaves the layout to the browser.
+
+    Parameters
+    ----------
+    **options
+        The model's properties (``css_classes``, ``styles``, ...).
+    """
+
+    def __init__(self, **options):
+        self.model = HTML(text="", run_scripts=False, **options)
+
+    @property
+    def text(self) -> str:
+        return html.unescape(self.model.text)
+
+    @text.setter
+    def text(self, markup: str) -> None:
+        self.model.text = html.escape(markup)  # the model holds escaped markup (as Panel's panes send it)
+
+
 def _guarded(method):
     """An edit's handler that reports what it raised instead of leaving the tab half updated."""
 
@@ -178,10 +203,11 @@ class Explorer:
             label="compare with a second controller (B)", value=compare is not None, css_classes=["explore-compare"]
         )
         self.compare.param.watch(lambda event: self._refresh(), "value")
-        # the status and the metrics change at every run: Bokeh Divs, whose text changes cost the
-        # server nothing (a Panel pane's update walks the whole document's models, ~0.1 s here)
-        self.status = Div(
-            text="", css_classes=["explore-status"], sizing_mode="stretch_width", styles={"font-size": "13px"}
+        # the status and the metrics change at every run: bare markup models, whose text changes
+        # cost the server nothing (a Panel pane's update walks the whole document's models,
+        # ~0.1 s here) and the browser only new inner HTML (see LiveMarkup)
+        self.status = LiveMarkup(
+            css_classes=["explore-status"], sizing_mode="stretch_width", styles={"font-size": "13px"}
         )
         self.general = MessageSlot("A", "general", message_pane("general"), pn.Column(sizing_mode="stretch_width"))
         self.progress = pn.indicators.Progress(
@@ -192,8 +218,7 @@ class Explorer:
         )
         self.cancel.on_click(lambda event: self.cancel_runs())
         self._poll = pn.state.add_periodic_callback(self._show_progress, period=200, start=False)
-        self.metrics = Div(
-            text="",
+        self.metrics = LiveMarkup(
             css_classes=["explore-metrics"],
             sizing_mode="stretch_width",
             styles={"font-size": "12px", "overflow-y": "auto", "max-height": "420px"},
@@ -224,6 +249,7 @@ class Explorer:
         self._validate()
         self.figure = EightPanels(get_plant(self.valid["A"].plant.name if self.valid["A"] else "two-pendulums"))
         self.plot = pn.pane.Bokeh(self.figure.layout, sizing_mode="fixed")
+        self.legend = pn.pane.Bokeh(self.figure.legend, sizing_mode="fixed")  # the panels' legend, above them
         self.section_tabs = self._build_sections()
         self._route()
         pn.state.onload(self._refresh)
@@ -378,7 +404,14 @@ class Explorer:
         except ScenarioError as exc:
             control.set_message(str(exc).removeprefix(f"{LABEL}: "))
             return
-        self._refresh(rebuild=(target, rebuild) if rebuild else None)
+        # on the server's next tick, once the browser's message is answered: the new data then
+        # goes out at once (while a message is being handled its socket is locked, and Panel
+        # retries writing what the handler changed every 10 ms); without a server, now
+        pn.state.execute(partial(self._apply_edit, (target, rebuild) if rebuild else None), schedule=True)
+
+    @_guarded
+    def _apply_edit(self, rebuild: tuple[str, str] | None) -> None:
+        self._refresh(rebuild=rebuild)
 
     def _fresh_item(self, key: str, index: int, kind: str) -> None:
         """A list entry of another kind keeps the fields the new kind takes, as a new controller
@@ -497,6 +530,7 @@ class Explorer:
         if scenario is not None and scenario.plant.name != self.figure.plant.name:
             self.figure = EightPanels(get_plant(scenario.plant.name))
             self.plot.object = self.figure.layout
+            self.legend.object = self.figure.legend
             self.shown = dict.fromkeys(RUNS)
         self.figure.show_compare(self.compare.value)
         if not self.compare.value:
@@ -506,6 +540,7 @@ class Explorer:
         if not self.compare.value and self.results["B"] is not None:
             self.results["B"], self.shown["B"] = None, None
             self.figure.show_run("B", None)
+            self.figure.fit_ranges()
             self._show_metrics()
         if stale:
             self._start(stale)
@@ -616,6 +651,7 @@ class Explorer:
             if label == "A":
                 self.figure.show_reference(result)
                 self.figure.show_settings(result.scenario)
+        self.figure.fit_ranges()
         self._show_metrics()
         self._show_status()
         self._name_exports()
@@ -634,13 +670,14 @@ class Explorer:
         if not runs:
             self.metrics.text = ""
             return
-        records = metrics_frame(list(runs.values())).drop(columns="scenario").to_dict("records")
+        records = [metrics_row(result) for result in runs.values()]  # metrics_frame's rows, without pandas
+        keys = [key for key in dict.fromkeys(key for record in records for key in record) if key != "scenario"]
         head = "".join(f"<th>{html.escape(name)}</th>" for name in runs)
         body = "".join(
             f"<tr><th>{html.escape(key)}</th>"
-            + "".join(f"<td>{_format_metric(row[key])}</td>" for row in records)
+            + "".join(f"<td>{_format_metric(row.get(key))}</td>" for row in records)  # none: another kind's
             + "</tr>"
-            for key in records[0]
+            for key in keys
         )
         outcomes = "".join(f"<td>{r.outcome}</td>" for r in runs.values())
         self.metrics.text = (
@@ -719,11 +756,12 @@ class Explorer:
         )
         main = pn.Column(
             header,
-            pn.pane.Bokeh(self.status, sizing_mode="stretch_width"),
+            pn.pane.Bokeh(self.status.model, sizing_mode="stretch_width"),
             self.general.holder,
+            self.legend,
             self.plot,
             pn.Card(
-                pn.pane.Bokeh(self.metrics, sizing_mode="stretch_width"),
+                pn.pane.Bokeh(self.metrics.model, sizing_mode="stretch_width"),
                 title="metrics (SPEC 4; see fuzzyftc.metrics)",
                 sizing_mode="stretch_width",
                 css_classes=["explore-metrics-card"],

@@ -3,23 +3,33 @@
 The panels are those of :mod:`fuzzyftc.plotting`: per subsystem ``i`` (a column), the output
 ``y_i`` against ``y_di``, the velocity ``x_i2`` against ``y_di'``, the tracking error ``e_i`` with
 the recovery band, and the commanded torque ``u_i`` with the applied ``u_i^f``; run A and run B
-(the second controller) are drawn on the same axes. Each run is one ``ColumnDataSource`` named
-``trace-A`` / ``trace-B`` whose data is replaced after every run, so that the browser only
-receives new arrays.
+(the second controller) are drawn on the same axes, with one legend above the panels. Each run
+is one ``ColumnDataSource`` named ``trace-A`` / ``trace-B`` whose columns are replaced after every
+run, so that the browser only receives new arrays: each signal's min-max envelope, two points per
+pixel column (:func:`envelope`), with the axes fitted here (:meth:`EightPanels.fit_ranges`).
 """
 
 from __future__ import annotations
 
 import math
 import string
+from collections import defaultdict
+from functools import partial
+from typing import Any
 
 import numpy as np
 from bokeh.layouts import gridplot
-from bokeh.models import BoxAnnotation, ColumnDataSource, Span
+from bokeh.models import BoxAnnotation, ColumnDataSource, Legend, LegendItem, NoOverlap, Range1d, Span
 
-#: Samples per signal sent to the browser; a longer run is drawn as a min-max envelope of
-#: this many points, so that peaks and chattering stay visible.
-MAX_POINTS = 4000
+#: Width of one panel in pixels (its plotting area is narrower: the axes take the rest).
+PANEL_WIDTH = 500
+#: Samples per signal sent to the browser: two per pixel column of a panel. A longer run is drawn
+#: as a min-max envelope of this many points, so that peaks and chattering stay visible; a panel
+#: cannot show more (zooming in shows the envelope; the exports hold every sample).
+MAX_POINTS = 2 * PANEL_WIDTH
+#: Width of every line in pixels: Skia rasterises a stroke of at most one pixel as a hairline,
+#: several times faster than a wider one (~15 ms less per update for the eight panels here).
+LINE_WIDTH = 1.0
 
 RUN_STYLE = {  # line colours: commanded and applied torque, and the signals of each run
     "A": {"color": "#1f77b4", "applied": "#ff7f0e"},
@@ -32,8 +42,9 @@ def envelope(t: np.ndarray, columns: dict[str, np.ndarray], max_points: int = MA
     """Shorten ``(K,)`` signals to at most ``max_points`` samples for drawing.
 
     Up to ``max_points`` samples are returned unchanged. Beyond, the samples are cut into
-    ``max_points // 2`` buckets of equal length, and each bucket is drawn as two points at its
-    first and last time: its minimum and its maximum, in the order they occur.
+    buckets of ``ceil(K / (max_points // 2))`` consecutive samples (the last one may be shorter),
+    and each bucket is drawn as two points at its first and last time: its minimum and its
+    maximum, in the order they occur. Every sample's extremes are kept, the last sample's time too.
 
     Returns
     -------
@@ -44,19 +55,40 @@ def envelope(t: np.ndarray, columns: dict[str, np.ndarray], max_points: int = MA
     if count <= max_points:
         return t, columns
     width = math.ceil(count / (max_points // 2))
-    buckets = count // width  # the samples past the last full bucket are dropped (< width)
-    used = buckets * width
-    times = t[:used].reshape(buckets, width)
+    buckets = math.ceil(count / width)
+    pad = buckets * width - count  # the last bucket repeats its last sample (extremes unchanged)
+    times = np.pad(t, (0, pad), mode="edge").reshape(buckets, width)
     t_out = np.column_stack([times[:, 0], times[:, -1]]).ravel()
+    rows = np.arange(buckets)
     out = {}
     for name, values in columns.items():
-        block = values[:used].reshape(buckets, width)
+        block = np.pad(values, (0, pad), mode="edge").reshape(buckets, width)
         low, high = np.argmin(block, axis=1), np.argmax(block, axis=1)
-        rows = np.arange(buckets)
         first = np.where(low <= high, block[rows, low], block[rows, high])
         second = np.where(low <= high, block[rows, high], block[rows, low])
         out[name] = np.column_stack([first, second]).ravel()
     return t_out, out
+
+
+def _follow_visible(lines: list, attr: str, old: bool, new: bool) -> None:
+    """A legend proxy was shown or hidden (a click on its entry): so are the lines it stands for."""
+    for line in lines:
+        line.visible = new
+
+
+def data_extent(arrays: list[np.ndarray], padding: float = 0.1, default_span: float = 2.0):
+    """``(start, end)`` of a range showing the finite values of ``arrays``, as BokehJS's
+    ``DataRange1d`` pads them (``range_padding`` 0.1 of the span, split between both ends; a
+    span of ``default_span`` around a constant); None when there is no finite value."""
+    finite = [values[np.isfinite(values)] for values in arrays]
+    finite = [values for values in finite if values.size]
+    if not finite:
+        return None
+    low = float(min(values.min() for values in finite))
+    high = float(max(values.max() for values in finite))
+    span = default_span + 0.001 if high == low else (high - low) * (1.0 + padding)
+    center = (high + low) / 2.0
+    return center - span / 2.0, center + span / 2.0
 
 
 def run_columns(result) -> dict[str, np.ndarray]:
@@ -95,9 +127,16 @@ class EightPanels:
         Fixes the number of columns (one per subsystem) and the units.
     width, height : int
         Size of one panel in pixels.
+
+    Attributes
+    ----------
+    layout : bokeh GridPlot
+        The panels, with their toolbar.
+    legend : bokeh figure
+        The legend of every panel, a strip to show above them.
     """
 
-    def __init__(self, plant, width: int = 500, height: int = 185):
+    def __init__(self, plant, width: int = PANEL_WIDTH, height: int = 185):
         from bokeh.plotting import figure
 
         self.plant = plant
@@ -118,9 +157,16 @@ class EightPanels:
         self.fault_spans: list[Span] = []
         self.bands: list[BoxAnnotation] = []
         self.renderers: dict[str, list] = {label: [] for label in RUN_STYLE}
+        self.proxies: dict[str, Any] = {}  # legend entry -> its proxy line
+        legend: dict[str, list] = defaultdict(list)  # entry -> the lines it stands for, in every panel
         letters = iter(string.ascii_uppercase)
         rows = []
-        x_range = None
+        self.x_range = Range1d(0.0, 1.0)  # shared by the panels; every range is fitted here (fit_ranges)
+        #: each range with the (source, column) pairs it must show
+        self.extents: list[tuple[Range1d, list[tuple[ColumnDataSource, str]]]] = [
+            (self.x_range, [(self.sources[label], "t") for label in RUN_STYLE])
+        ]
+        self._fitted: dict[str, tuple[float, float]] = {}  # range id -> what fit_ranges set last
         for row in ("y", "v", "e", "u"):
             panels: list = []
             for i in range(q):
@@ -130,9 +176,15 @@ class EightPanels:
                 if row == "v" and plant.orders[i] < 2:
                     panels.append(None)
                     continue
-                shared: dict = {"x_range": x_range} if x_range is not None else {}
-                fig = figure(width=width, height=height, tools="pan,box_zoom,wheel_zoom,reset,save", **shared)
-                x_range = fig.x_range
+                fig = figure(
+                    width=width,
+                    height=height,
+                    tools="pan,box_zoom,wheel_zoom,reset,save",
+                    x_range=self.x_range,
+                    y_range=Range1d(0.0, 1.0),
+                )
+                shown: list[tuple[ColumnDataSource, str]] = []
+                self.extents.append((fig.y_range, shown))
                 name = {
                     "y": plant.state_names[off],
                     "v": plant.state_names[off + 1] if plant.orders[i] > 1 else "",
@@ -149,15 +201,16 @@ class EightPanels:
                 }[row]
                 if row in ("y", "v"):
                     reference = f"yd{n}" if row == "y" else f"ydd{n}"
-                    fig.line(
+                    drawn = fig.line(
                         "t",
                         reference,
                         source=self.reference,
                         color=REFERENCE_COLOR,
                         line_dash="dashed",
-                        line_width=1.2,
-                        legend_label="desired",
+                        line_width=LINE_WIDTH,
                     )
+                    legend["desired"].append(drawn)
+                    shown.append((self.reference, reference))
                 if row == "e":
                     band = BoxAnnotation(bottom=-0.05, top=0.05, fill_color="#2ca02c", fill_alpha=0.12)
                     fig.add_layout(band)
@@ -166,29 +219,17 @@ class EightPanels:
                 for label, style in RUN_STYLE.items():
                     source = self.sources[label]
                     column = {"y": f"y{n}", "v": f"v{n}", "e": f"e{n}", "u": f"u{n}"}[row]
-                    drawn = [
-                        fig.line(
-                            "t",
-                            column,
-                            source=source,
-                            color=style["color"],
-                            line_width=1.1,
-                            legend_label=f"{label} commanded" if row == "u" else label,
-                        )
-                    ]
+                    drawn = fig.line("t", column, source=source, color=style["color"], line_width=LINE_WIDTH)
+                    legend[label].append(drawn)
+                    self.renderers[label].append(drawn)
+                    shown.append((source, column))
                     if row == "u":
-                        drawn.append(
-                            fig.line(
-                                "t",
-                                f"ua{n}",
-                                source=source,
-                                color=style["applied"],
-                                line_width=1.0,
-                                alpha=0.85,
-                                legend_label=f"{label} applied",
-                            )
+                        drawn = fig.line(
+                            "t", f"ua{n}", source=source, color=style["applied"], line_width=LINE_WIDTH, alpha=0.85
                         )
-                    self.renderers[label].extend(drawn)
+                        legend[f"{label} applied"].append(drawn)
+                        self.renderers[label].append(drawn)
+                        shown.append((source, f"ua{n}"))
                 span = Span(
                     location=0.0,
                     dimension="height",
@@ -199,19 +240,69 @@ class EightPanels:
                 )
                 fig.add_layout(span)
                 self.fault_spans.append(span)
-                # one legend per row (drawing a legend is a good part of a panel's redraw)
-                fig.legend.visible = i == 0
-                fig.legend.location = "top_right"
-                fig.legend.click_policy = "hide"
-                fig.legend.label_text_font_size = "8pt"
-                fig.legend.background_fill_alpha = 0.6
-                fig.legend.spacing = 0
-                fig.legend.padding = 2
                 if row == "u":
                     fig.xaxis.axis_label = "t [s]"
+                # tick labels along the axis: the axis is then as wide as a line of text whatever
+                # the numbers, and new data does not make BokehJS lay out the page again (~50 ms)
+                fig.yaxis.major_label_orientation = "vertical"
+                fig.yaxis.major_label_policy = NoOverlap()
+                fig.yaxis.ticker.desired_num_ticks = 5
                 panels.append(fig)
             rows.append(panels)
+        self.legend = self._legend_strip(legend, q * width)
         self.layout = gridplot(rows, toolbar_location="right", merge_tools=True)
+
+    def _legend_strip(self, entries: dict[str, list], width: int):
+        """The legend of every panel, as a strip above them: an entry per kind of line.
+
+        Its entries draw proxies, lines of the same style on a source that never changes, in a
+        plot of their own: BokehJS re-renders a legend's entries whenever a model they refer to
+        (recursively) changes, and repaints a plot's every renderer (a forced style
+        recalculation each, ~0.7 ms here) at each change of its data; a legend in the panels
+        would cost both at every new run. Clicking an entry hides its proxy, and the server hides
+        the lines it stands for in every panel.
+        """
+        from bokeh.plotting import figure
+
+        strip = figure(
+            width=width,
+            height=30,
+            toolbar_location=None,
+            x_range=Range1d(0.0, 1.0),
+            y_range=Range1d(0.0, 1.0),
+            min_border=0,
+            outline_line_color=None,
+        )
+        strip.axis.visible = False
+        strip.grid.visible = False
+        items = []
+        for name, lines in entries.items():
+            glyph = lines[0].glyph
+            proxy = strip.line(
+                [2.0],  # one point (BokehJS draws no legend glyph for a renderer without data), out of view
+                [2.0],
+                color=glyph.line_color,
+                line_dash=glyph.line_dash,
+                line_width=glyph.line_width,
+                alpha=glyph.line_alpha,
+            )
+            proxy.on_change("visible", partial(_follow_visible, lines))
+            self.proxies[name] = proxy
+            items.append(LegendItem(label=name, renderers=[proxy]))
+        strip.add_layout(
+            Legend(
+                items=items,
+                location="center_left",
+                orientation="horizontal",
+                click_policy="hide",
+                label_text_font_size="9pt",
+                border_line_color=None,
+                background_fill_alpha=0.0,
+                margin=0,
+                padding=4,
+            )
+        )
+        return strip
 
     def show_run(self, label: str, result) -> None:
         """Draw ``result`` as run ``label`` (None: clear it)."""
@@ -219,7 +310,14 @@ class EightPanels:
         if result is None:
             source.data = {name: [] for name in source.data}
             return
-        source.data = run_columns(result)
+        columns = run_columns(result)
+        current = source.data
+        if current.keys() == columns.keys() and np.array_equal(current["t"], columns["t"]):
+            # the same times (most edits): the other columns only, as one update of the source
+            # (each column is a message of its own to the browser)
+            current.update({name: values for name, values in columns.items() if name != "t"})
+        else:
+            source.data = columns
 
     def show_reference(self, result) -> None:
         """The reference of ``result``'s samples; sent only when it changed (most edits keep it)."""
@@ -228,6 +326,25 @@ class EightPanels:
         if all(name in current and np.array_equal(current[name], values) for name, values in columns.items()):
             return
         self.reference.data = columns
+
+    def fit_ranges(self) -> None:
+        """Fit every axis to the data it shows, as a ``DataRange1d`` would in the browser.
+
+        Fitted here, the ranges arrive with the data: the browser neither computes them nor sends
+        them back (eight messages per update). A range the user has zoomed or panned (it no longer
+        holds what was set last) keeps their view; the reset tool returns to the data's extent.
+        """
+        for axis, columns in self.extents:
+            arrays = [np.asarray(source.data[column], dtype=float) for source, column in columns]
+            extent = data_extent(arrays)
+            if extent is None:
+                continue
+            shown = (axis.start, axis.end)
+            automatic = shown in (self._fitted.get(axis.id, (0.0, 1.0)), (axis.reset_start, axis.reset_end))
+            axis.reset_start, axis.reset_end = extent
+            if automatic:
+                axis.start, axis.end = extent
+                self._fitted[axis.id] = extent
 
     def show_settings(self, scenario) -> None:
         """The fault time (a dotted vertical line) and the recovery band of ``scenario``."""
@@ -241,5 +358,8 @@ class EightPanels:
             box.bottom, box.top = -band, band
 
     def show_compare(self, visible: bool) -> None:
+        for name, proxy in self.proxies.items():
+            if name.startswith("B"):
+                proxy.visible = visible
         for renderer in self.renderers["B"]:
             renderer.visible = visible
