@@ -81,6 +81,14 @@ def test_every_block_of_the_page_runs(page, tmp_path):
     assert done.returncode == 0, f"{page.name}:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
 
 
+def test_ci_runs_exactly_the_readmes_test_command():
+    """The README's second command (set up and run the tests) is what `.ci/run` runs, line for line."""
+    readme = [code for kind, _, code in blocks(ROOT / "README.md") if kind == "bash"]
+    test_command = readme[1].strip().splitlines()
+    assert test_command == ["bash scripts/test.sh"]
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line.strip() and not line.startswith("#")]
+    assert ci == test_command
+
 def test_the_site_builds_without_a_warning(tmp_path):
     """`mkdocs build --strict`: a broken link, a missing page or an unresolved reference fails."""
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}  # the theme's notice about its successor
