@@ -381,6 +381,24 @@ def test_5_a_module_that_exits_or_raises_is_one_line(tmp_path):
                    "RuntimeError: no plant today")
 
 
+
+@pytest.mark.parametrize("command", [
+    ("campaign", "run", "examples/campaign.toml"),
+    ("tune", "examples/tune_pd_lqr.toml"),
+    ("study", "studies/default.toml"),
+])
+def test_5_every_command_reports_a_module_that_exits_or_raises_in_one_line(tmp_path, command):
+    """The campaign, tuning and study commands import the user's modules as `run` does (they let
+    a module's sys.exit end the process silently with its own code before)."""
+    root = Path(__file__).parent.parent
+    command = (*command[:-1], root / command[-1])
+    exits = tmp_path / "exits.py"
+    exits.write_text("import sys\nsys.exit(3)\n")
+    one_line_error(invoke(*command, "--module", exits, "--out", tmp_path / "o"), "sys.exit(3)")
+    raises = tmp_path / "raises.py"
+    raises.write_text("raise RuntimeError('no plant today\\nsecond line')\n")
+    one_line_error(invoke(*command, "--module", raises, "--out", tmp_path / "o"), "RuntimeError: no plant today")
+
 # ---------------------------------------------------------------------------------------------
 # 6. metrics null where undefined
 # ---------------------------------------------------------------------------------------------

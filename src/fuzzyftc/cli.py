@@ -14,10 +14,20 @@ from pathlib import Path
 from typing import Annotated, Literal, get_args, get_origin
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 
 from .campaigns.cli import campaign_app
+from .command_line import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    EXIT_INTERRUPTED,
+    EXIT_PLANT_ERROR,
+    ModuleOption,
+    console,
+    errors,
+    fail,
+    import_modules_or_fail,
+)
 from .scenarios import ScenarioError, dump_scenario, load_scenario, preset_names
 
 app = typer.Typer(
@@ -26,8 +36,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     help="Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study.",
 )
-console = Console()
-errors = Console(stderr=True)
 app.add_typer(campaign_app, name="campaign")  # fuzzyftc campaign run | report | scenario
 
 
@@ -48,63 +56,19 @@ def _options(
     """Direct adaptive fuzzy fault-tolerant tracking control: simulate, reproduce, study."""
 
 
-EXIT_BAD_INPUT = 2
-EXIT_DIVERGED = 3
-EXIT_PLANT_ERROR = 4
-EXIT_INTERRUPTED = 130
-
 SetOption = Annotated[
     list[str] | None,
     typer.Option(
         "--set", "-s", help="Override a scenario key, KEY=VALUE (value read as TOML), e.g. controller.gamma=3"
     ),
 ]
-ModuleOption = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--module",
-        "--plant-module",
-        help="Import a Python module or .py file that registers plants or controllers (register_plant, "
-        "register_controller)",
-    ),
-]
-
-
-def _fail(message: str, code: int = EXIT_BAD_INPUT):
-    errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code)
-
-
-def _import_modules(modules):
-    """Import the user's modules that register plants or controllers.
-
-    A ``.py`` file is loaded under a private name derived from its path, so that a file called
-    ``json.py`` does not replace the standard module; whatever it raises, ``sys.exit`` included,
-    is one line and exit code 2.
-    """
-    from .modules import import_user_module
-
-    for spec in modules or []:
-        try:
-            import_user_module(spec)
-        except FileNotFoundError:
-            _fail(f"--module {spec}: no such file")
-        except typer.Exit:
-            raise
-        except SystemExit as exc:
-            _fail(f"--module {spec}: it called sys.exit({exc.code!r}) while being imported")
-        except KeyboardInterrupt:
-            raise
-        except BaseException as exc:  # a user's module: report what it raised, without a traceback
-            message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-            _fail(f"--module {spec}: importing it failed: {type(exc).__name__}: {message}")
 
 
 def _load(scenario: str, overrides):
     try:
         return load_scenario(scenario, overrides)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
 
 
 @app.command()
@@ -124,7 +88,7 @@ def run(
     from .outputs import atomic_folder, check_output_folder, write_run
     from .simulation import simulate, simulate_batch
 
-    _import_modules(module)
+    import_modules_or_fail(module)
     sc = _load(scenario, set_)
     try:
         check_output_folder(out)
@@ -133,14 +97,14 @@ def run(
             with atomic_folder(out) as staging:
                 write_run(result, staging, trajectory=not no_trajectory)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     except KeyboardInterrupt:
-        _fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
+        fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
     _summary(result, out)
     if result.outcome == "plant_error":
-        _fail(f"{sc.name}: {result.failure}; outputs written up to then in {out}, marked invalid", EXIT_PLANT_ERROR)
+        fail(f"{sc.name}: {result.failure}; outputs written up to then in {out}, marked invalid", EXIT_PLANT_ERROR)
     if result.diverged:
-        _fail(
+        fail(
             f"{sc.name}: the run diverged at t = {result.diverged_at:g} s "
             f"(a non-finite value or a state beyond sim.divergence_bound = {sc.sim.divergence_bound:g}); "
             f"outputs written up to then in {out}",
@@ -196,9 +160,9 @@ def reproduce(
         check_output_folder(out)
         path = reproduce_all(out, console=console, sweep=sweep)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     except KeyboardInterrupt:
-        _fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
+        fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
     console.print(f"report: {path}", highlight=False)
 
 
@@ -211,7 +175,7 @@ def controllers(
 
     from .controllers import controller_kinds, get_controller
 
-    _import_modules(module)
+    import_modules_or_fail(module)
     for kind in controller_kinds():
         controller = get_controller(kind)
         table = Table(title=f"[bold]{kind}[/]: {escape(controller.description)}", title_justify="left", show_edge=False)
@@ -251,7 +215,7 @@ def show(
     module: ModuleOption = None,
 ):
     """Print the fully resolved scenario as TOML."""
-    _import_modules(module)
+    import_modules_or_fail(module)
     sc = _load(scenario, set_)
     sys.stdout.write(dump_scenario(sc))
 

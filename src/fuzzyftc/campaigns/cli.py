@@ -11,20 +11,11 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 
+from ..command_line import EXIT_BAD_INPUT, EXIT_FAILED, console, errors, fail, import_modules_or_fail
+
 campaign_app = typer.Typer(no_args_is_help=True, help="Campaigns: many seeded runs on Dask, resumable, reported.")
-console = Console()
-errors = Console(stderr=True)
-
-EXIT_FAILED = 1
-EXIT_BAD_INPUT = 2
-
-
-def _fail(message: str, code: int = EXIT_BAD_INPUT):
-    errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code)
 
 
 def _progress_bar():
@@ -86,18 +77,14 @@ def run_command(
 ):
     """Run a campaign; write DIR/manifest.json, DIR/results/part-*.parquet and DIR/report.html."""
     from .plan import load_plan
-    from .run import CampaignFailed, import_modules, run_campaign
+    from .run import CampaignFailed, run_campaign
     from .spec import CampaignError
 
-    modules = tuple(str(Path(m).resolve()) if m.endswith(".py") else m for m in module or [])
-    try:
-        import_modules(modules)
-    except Exception as exc:  # a user's module: report what it raised
-        _fail(f"--module: importing it failed: {type(exc).__name__}: {exc}")
+    modules = import_modules_or_fail(module)
     try:
         plan = load_plan(file, modules)
     except CampaignError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     console.print(
         f"[bold]{escape(plan.spec.name)}[/]: {plan.n_runs:,} runs ({plan.n_points:,} grid points x "
         f"{plan.spec.replications} replications) in {plan.n_chunks:,} chunks of {plan.spec.chunk}; "
@@ -132,10 +119,10 @@ def run_command(
         )
     except CampaignError as exc:
         bar.stop()
-        _fail(str(exc), EXIT_FAILED if isinstance(exc, CampaignFailed) else EXIT_BAD_INPUT)
+        fail(str(exc), EXIT_FAILED if isinstance(exc, CampaignFailed) else EXIT_BAD_INPUT)
     except KeyboardInterrupt:
         bar.stop()
-        _fail(
+        fail(
             f"interrupted; the chunks written are kept: continue with "
             f"fuzzyftc campaign run {file} --out {out} --resume",
             EXIT_FAILED,
@@ -166,7 +153,7 @@ def report_command(
     try:
         path = write_report(out)
     except CampaignError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     console.print(f"report: {path}", highlight=False)
 
 
@@ -178,14 +165,13 @@ def scenario_command(
     """Print run I's fully resolved scenario as TOML; `fuzzyftc run` reruns it to the same metrics."""
     from ..scenarios import ScenarioError, dump_scenario
     from .plan import plan_from_manifest
-    from .run import import_modules
     from .spec import CampaignError
     from .storage import read_manifest
 
     try:
         plan = plan_from_manifest(read_manifest(out))
-        import_modules(plan.modules)
+        import_modules_or_fail(plan.modules)
         scenario = plan.scenario(plan.run_point(run))
     except (CampaignError, ScenarioError) as exc:
-        _fail(str(exc))
+        fail(str(exc))
     sys.stdout.write(dump_scenario(scenario))

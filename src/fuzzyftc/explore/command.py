@@ -8,7 +8,8 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add ``explore`` to ``app`` (:mod:`fuzzyftc.cli` calls this once its helpers are defined)."""
-    from ..cli import ModuleOption, SetOption, _fail, _import_modules, _load, console
+    from ..cli import SetOption, _load
+    from ..command_line import ModuleOption, console, fail, import_modules_or_fail
 
     @app.command()
     def explore(
@@ -30,14 +31,14 @@ def register(app: typer.Typer) -> None:
         try:
             from .server import serve, warm_up
         except ImportError as exc:
-            _fail(f"fuzzyftc explore needs Panel ({exc}): pip install 'fuzzyftc[explore]'", 1)
+            fail(f"fuzzyftc explore needs Panel ({exc}): pip install 'fuzzyftc[explore]'", 1)
 
-        _import_modules(module)
+        import_modules_or_fail(module)
         _load(scenario, set_)  # bad input: its one-line message and exit code 2, before a server starts
         if compare != "none" and compare not in controller_kinds():
-            _fail(f"--compare {compare!r}: unknown controller kind; allowed: none, {', '.join(controller_kinds())}")
+            fail(f"--compare {compare!r}: unknown controller kind; allowed: none, {', '.join(controller_kinds())}")
         if not 0 <= port <= 65535:
-            _fail(f"--port {port}: must be 0 to 65535")
+            fail(f"--port {port}: must be 0 to 65535")
         _, raw = read_scenario(scenario, set_)
         compare_kind = None if compare == "none" else compare
         with console.status("loading the compiled loops (the first run of a controller kind compiles it)"):
@@ -54,5 +55,5 @@ def register(app: typer.Typer) -> None:
             )
         except OSError as exc:
             if exc.errno == errno.EADDRINUSE:
-                _fail(f"--port {port}: the port is in use; pass another, or --port 0 for a free one")
+                fail(f"--port {port}: the port is in use; pass another, or --port 0 for a free one")
             raise

@@ -32,17 +32,18 @@ def export_c(
     compiler: Annotated[str | None, typer.Option(help="C compiler for --check (default: cc, gcc or clang)")] = None,
 ):
     """Write the scenario's controller step as dependency-free C99 (header, source, replay test)."""
-    from ..cli import _fail, _import_modules, _load, console
+    from ..cli import _load
+    from ..command_line import console, fail, import_modules_or_fail
     from .c_code import ExportError
     from .files import export_c as write_files
 
-    _import_modules(module)
+    import_modules_or_fail(module)
     sc = _load(scenario, set_)
     try:
         with console.status(f"exporting {sc.name} (the first export of a session compiles the kernel)"):
             files = write_files(sc, out, prefix)
     except ExportError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     g = files.generated
     ram = g.ram()
     mode = "" if sc.sim.mode == "sampled" else " (the scenario says sim.mode = 'continuous'; the C is its sampled mode)"
@@ -64,7 +65,7 @@ def export_c(
         soft_wrap=True,
     )
     if check:
-        _check(sc, files, prefix, compiler, _fail, console)
+        _check(sc, files, prefix, compiler, fail, console)
 
 
 def _check(sc, files, prefix, compiler, fail, console):
@@ -115,4 +116,5 @@ def _check(sc, files, prefix, compiler, fail, console):
 
 
 # resolved by Typer when the command runs; imported last so that either module can be imported first
-from ..cli import ModuleOption, SetOption  # noqa: E402
+from ..cli import SetOption  # noqa: E402
+from ..command_line import ModuleOption  # noqa: E402

@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.markup import escape
 
-from ..tuning.command import EXIT_FAILED, EXIT_INTERRUPTED, _fail, console, prepare_folder, trial_progress
+from ..command_line import EXIT_FAILED, EXIT_INTERRUPTED, console, fail, import_modules_or_fail
+from ..tuning.command import prepare_folder, trial_progress
 
 if TYPE_CHECKING:  # pragma: no cover
     from .claims import ClaimsPlan
@@ -42,17 +43,12 @@ def study(
 ):
     """Tune each controller of a study file on its training set, evaluate on its test set, write DIR/report.html."""
     from ..campaigns import RunEvaluator
-    from ..campaigns.run import import_modules
     from ..scenarios import ScenarioError
     from ..tuning.spec import read_toml_file
     from ..tuning.tuner import storage_url
 
     started = time.perf_counter()
-    modules = tuple(str(Path(m).resolve()) if m.endswith(".py") else m for m in module or [])
-    try:
-        import_modules(modules)
-    except Exception as exc:  # a user's module: report what it raised
-        _fail(f"--module: importing it failed: {type(exc).__name__}: {exc}")
+    modules = import_modules_or_fail(module)
     plan: ClaimsPlan | StudyPlan
     try:
         raw = read_toml_file(file, "study")
@@ -68,7 +64,7 @@ def study(
             plan = plan_study(spec.quickened() if quick else spec, file.parent, str(file), modules)
         prepare_folder(out)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     database = out / "study.db"
     if storage is None and not resume and database.exists():
         database.unlink()  # a fresh study in a folder fuzzyftc wrote; --resume keeps it
@@ -90,15 +86,15 @@ def study(
             result = plan.execute(url, evaluator, resume=resume, on_controller=on_controller, on_batch=on_batch)
         summary = plan.write(result, out, time.perf_counter() - started)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     except KeyboardInterrupt:
-        _fail(
+        fail(
             f"interrupted; the trials told so far are in the storage: continue with fuzzyftc study {file} "
             f"--out {out} --resume",
             EXIT_INTERRUPTED,
         )
     except Exception as exc:  # the cluster: a task that failed
-        _fail(f"a batch failed: {type(exc).__name__}: {exc}; continue with --resume", EXIT_FAILED)
+        fail(f"a batch failed: {type(exc).__name__}: {exc}; continue with --resume", EXIT_FAILED)
     for line in plan.closing(summary):
         console.print(escape(line), highlight=False)
     console.print(f"report: {out / 'report.html'}  ({summary['seconds']['total']:.0f} s)", highlight=False)

@@ -14,17 +14,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-console = Console()
-errors = Console(stderr=True)
-
-EXIT_FAILED = 1
-EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
-
-
-def _fail(message: str, code: int = EXIT_BAD_INPUT):
-    errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code)
+from ..command_line import EXIT_FAILED, EXIT_INTERRUPTED, console, fail, import_modules_or_fail
 
 
 def trial_progress(console: Console):
@@ -91,21 +81,16 @@ def tune(
 ):
     """Tune the parameters a tuning file names; write DIR/best.toml (runs with `fuzzyftc run`)."""
     from ..campaigns import RunEvaluator
-    from ..campaigns.run import import_modules
     from ..scenarios import ScenarioError
     from .files import load_problem, write_outputs
     from .tuner import run_tuning, storage_url, trial_runs
 
-    modules = tuple(str(Path(m).resolve()) if m.endswith(".py") else m for m in module or [])
-    try:
-        import_modules(modules)
-    except Exception as exc:  # a user's module: report what it raised
-        _fail(f"--module: importing it failed: {type(exc).__name__}: {exc}")
+    modules = import_modules_or_fail(module)
     try:
         problem, spec = load_problem(file, modules)
         prepare_folder(out)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     target = trials or spec.trials
     url = storage_url(storage or str(out / "tuning.db"))
     console.print(
@@ -139,16 +124,16 @@ def tune(
         best = write_outputs(problem, study, out)
     except ScenarioError as exc:
         bar.stop()
-        _fail(str(exc))
+        fail(str(exc))
     except KeyboardInterrupt:
         bar.stop()
-        _fail(
+        fail(
             f"interrupted; the trials told so far are stored: continue with fuzzyftc tune {file} --out {out} --resume",
             EXIT_INTERRUPTED,
         )
     except Exception as exc:  # the cluster: a task that failed
         bar.stop()
-        _fail(
+        fail(
             f"a batch failed: {type(exc).__name__}: {exc}; the trials told so far are stored, continue with --resume",
             EXIT_FAILED,
         )
