@@ -149,31 +149,19 @@ def _limit(u, limit, us):
 
 
 @numba.njit(cache=True, inline="always")
-def _apply_actuator_faults(
-    t,
-    t_step,
-    Zs,
-    n,
-    u,
-    faults,
-    expressions,
-    compiled,
-    programs,
-    actuator_latch,
-    latch_now,
-    variables,
-    stack,
-    rho,
-    ubar,
-    ua,
-):
-    """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition).
+def _apply_actuator_faults(t, t_step, Zs, n, loop, expressions, work, latch_now):
+    """``u^f = rho(x, t) u + ubar(x, t)`` (Table 1, eq. 3) for every actuator (A9 composition):
+    ``work.ua`` from the limited command ``work.us``.
 
     Windows are tested at the step's start ``t_step`` (see :func:`_measure`); the expressions are
     evaluated at the stage time ``t`` and true state ``x``: by ``expressions``, the programs'
-    compiled function (:mod:`fuzzyftc.faults.compiled`), if ``compiled``, else by the interpreter,
-    inlined here (called through a function pointer it cost 8 % of a paper-case3 run, measured).
+    compiled function (:mod:`fuzzyftc.faults.compiled`), if ``loop.sim.compiled_expressions``,
+    else by the interpreter, inlined here (called through a function pointer it cost 8 % of a
+    paper-case3 run, measured).
     """
+    faults, programs, compiled = loop.actuator, loop.programs, loop.sim.compiled_expressions
+    u, ua, rho, ubar = work.us, work.ua, work.rho, work.ubar
+    variables, stack, actuator_latch = work.variables, work.stack, work.actuator_latch
     q = u.shape[0]
     variables[0] = t
     for j in range(n):
@@ -213,13 +201,14 @@ def _apply_actuator_faults(
 
 
 @numba.njit(cache=True, inline="always")
-def _plant_and_filter(
-    t, k, stage, Zs, n, plant, ua, us, disturbance, filter_offset, filter_den, x_buffer, f_buffer, f_bits, dZ, status
-):
-    """Rates of the plant (1) with input ``ua`` and of the Butterworth filter (Fig. 1) fed ``us``.
+def _plant_and_filter(t, k, stage, Zs, n, plant, loop, filter_offset, work, f_bits, status):
+    """Rates of the plant (1) with input ``work.ua`` and of the Butterworth filter (Fig. 1) fed
+    ``work.us``, into ``work.dZ[stage]``.
 
     Returns False, with the place written into ``status``, if the plant's function left an output
-    unwritten (``f_bits`` is ``f_buffer`` seen as integers)."""
+    unwritten (``f_bits`` is ``work.f_buffer`` seen as integers, made once by the caller)."""
+    ua, us, dZ, x_buffer, f_buffer = work.ua, work.us, work.dZ, work.x_buffer, work.f_buffer
+    disturbance, filter_den = loop.disturbance, loop.filter_den
     for j in range(n):
         x_buffer[j] = Zs[j]
     for i in range(f_buffer.shape[0]):
@@ -337,7 +326,7 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
     all of them for the whole call)."""
     plant, controller, loop = unmanaged(plant), unmanaged(controller), unmanaged(loop)
     logs, metrics, status, work = unmanaged(logs), unmanaged(metrics), unmanaged(status), unmanaged(work)
-    dt, steps, mode, substeps, bound, log_every, compiled_expressions = loop.sim
+    dt, steps, mode, substeps, bound, log_every, _ = loop.sim
     Z, Zs, dZ, z, u, us, ua = work.Z, work.Zs, work.dZ, work.z, work.u, work.us, work.ua
     yd, uf, final_states = work.yd, work.uf, metrics.final_states
     orders, offsets = plant.orders, plant.offsets
@@ -393,42 +382,8 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
                 uf[i] = Zc[filter_offset + i * nf]
             controller_output(controller, stage, h, ts, z, uf, yd, states, stage_rates[stage], u, plant)
             _limit(u, loop.limit, us)
-            _apply_actuator_faults(
-                ts,
-                t,
-                Zc,
-                n,
-                us,
-                loop.actuator,
-                expressions,
-                compiled_expressions,
-                loop.programs,
-                work.actuator_latch,
-                latch,
-                work.variables,
-                work.stack,
-                work.rho,
-                work.ubar,
-                ua,
-            )
-            if not _plant_and_filter(
-                ts,
-                k,
-                stage,
-                Zc,
-                n,
-                plant,
-                ua,
-                us,
-                loop.disturbance,
-                filter_offset,
-                loop.filter_den,
-                work.x_buffer,
-                work.f_buffer,
-                f_bits,
-                dZ,
-                status,
-            ):
+            _apply_actuator_faults(ts, t, Zc, n, loop, expressions, work, latch)
+            if not _plant_and_filter(ts, k, stage, Zc, n, plant, loop, filter_offset, work, f_bits, status):
                 return k
             if stage == 0:  # the sample: check, measure, log
                 for i in range(q):
@@ -468,42 +423,8 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
                     h = RK4_NODES[stage] * h_sub
                     ts = t + sub * h_sub + h
                     _rk4_stage_state(Z, dZ, stage, h, n_rk, Zs)
-                    _apply_actuator_faults(
-                        ts,
-                        t,
-                        Zs,
-                        n,
-                        us,
-                        loop.actuator,
-                        expressions,
-                        compiled_expressions,
-                        loop.programs,
-                        work.actuator_latch,
-                        False,
-                        work.variables,
-                        work.stack,
-                        work.rho,
-                        work.ubar,
-                        ua,
-                    )
-                    if not _plant_and_filter(
-                        ts,
-                        k,
-                        stage,
-                        Zs,
-                        n,
-                        plant,
-                        ua,
-                        us,
-                        loop.disturbance,
-                        filter_offset,
-                        loop.filter_den,
-                        work.x_buffer,
-                        work.f_buffer,
-                        f_bits,
-                        dZ,
-                        status,
-                    ):
+                    _apply_actuator_faults(ts, t, Zs, n, loop, expressions, work, False)
+                    if not _plant_and_filter(ts, k, stage, Zs, n, plant, loop, filter_offset, work, f_bits, status):
                         return k
                 _rk4_update(Z, dZ, h_sub, n_rk)
 

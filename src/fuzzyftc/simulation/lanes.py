@@ -191,41 +191,9 @@ def lanes_loop(dynamics, expressions, plant_arrays, controller, fuzzy, loop, wor
                     plant,
                 )
                 one_run._limit(wk.u, lp.limit, wk.us)
-                one_run._apply_actuator_faults(
-                    ts,
-                    t,
-                    Zc,
-                    n,
-                    wk.us,
-                    lp.actuator,
-                    expressions,
-                    lp.sim.compiled_expressions,
-                    lp.programs,
-                    wk.actuator_latch,
-                    latch,
-                    wk.variables,
-                    wk.stack,
-                    wk.rho,
-                    wk.ubar,
-                    wk.ua,
-                )
+                one_run._apply_actuator_faults(ts, t, Zc, n, lp, expressions, wk, latch)
                 if not one_run._plant_and_filter(
-                    ts,
-                    k,
-                    stage,
-                    Zc,
-                    n,
-                    plant,
-                    wk.ua,
-                    wk.us,
-                    lp.disturbance,
-                    filter_offset,
-                    lp.filter_den,
-                    wk.x_buffer,
-                    wk.f_buffer,
-                    wk.f_buffer.view(np.int64),
-                    wk.dZ,
-                    status[v],
+                    ts, k, stage, Zc, n, plant, lp, filter_offset, wk, wk.f_buffer.view(np.int64), status[v]
                 ):
                     samples[v] = k
                     running -= 1
