@@ -78,48 +78,68 @@ def test_diverging_entry_is_marked_in_every_mode():
 # --- streaming metrics against NumPy formulas written out from the trajectory -----------------
 
 def numpy_metrics(result):
+    """Every metric of every window, computed from the logged trajectory with NumPy (the formulas
+    of fuzzyftc.metrics written again, independently of the streaming accumulators)."""
     t, e, u, ua = result.t, result.error, result.u, result.ua
     sc = result.scenario
-    tf, band = sc.metrics.fault_time, sc.metrics.band
+    tf, ts, T = sc.metrics.fault_time, sc.metrics.settling_time, sc.sim.T
+    limit = sc.actuator_limits(u.shape[1])
+    windows = {"": np.ones(t.size, bool), "_last_quarter": t >= 0.75 * T}
+    if tf is not None:
+        windows.update({"_before_fault": t < tf, "_after_fault": t >= tf})
+    if ts is not None:
+        windows["_transient"] = t < ts
+    if ts is not None and tf is not None:
+        windows["_steady"] = (t >= ts) & (t < tf)
     out = {}
     for i in range(e.shape[1]):
-        ei = e[:, i]
-        after = t >= tf
-        outside = np.flatnonzero(after & (np.abs(ei) >= band))
-        if outside.size == 0:
-            recovery = 0.0
-        elif outside[-1] == t.size - 1:
-            recovery = math.inf
+        ei, ui, uai = e[:, i], u[:, i], ua[:, i]
+        delivered = np.clip(ui, -limit[i], limit[i])
+        y, inp = {}, {"eps_hat_final": result.eps_hat[-1, i]}
+        for suffix, w in windows.items():
+            tw = t[w]
+            y[f"rmse{suffix}"] = np.sqrt(np.mean(ei[w] ** 2))
+            y[f"iae{suffix}"] = np.trapezoid(np.abs(ei[w]), tw)
+            y[f"peak_error{suffix}"] = np.max(np.abs(ei[w]))
+            inp[f"u_peak{suffix}"] = np.max(np.abs(ui[w]))
+            inp[f"ua_peak{suffix}"] = np.max(np.abs(uai[w]))
+            inp[f"u_rms{suffix}"] = np.sqrt(np.mean(ui[w] ** 2))
+            inp[f"chattering{suffix}"] = np.sum(np.abs(np.diff(ui[w]))) / (tw[-1] - tw[0])
+            inp[f"chattering_applied{suffix}"] = np.sum(np.abs(np.diff(uai[w]))) / (tw[-1] - tw[0])
+            inp[f"saturated_time{suffix}"] = sc.sim.dt * np.count_nonzero(np.abs(ui[w]) > limit[i])
+            inp[f"energy{suffix}"] = np.trapezoid(delivered[w] ** 2, tw)
+        y["max_abs_error"], y["peak_after_fault"] = y["peak_error"], y["peak_error_after_fault"]
+        if sc.metrics.recovery == "relative":
+            band = sc.metrics.recovery_factor * y["peak_error_steady"]
         else:
-            recovery = t[outside[-1] + 1] - tf
-        out[f"y{i + 1}"] = {
-            "rmse": np.sqrt(np.mean(ei**2)),
-            "rmse_before_fault": np.sqrt(np.mean(ei[t < tf] ** 2)),
-            "rmse_after_fault": np.sqrt(np.mean(ei[after] ** 2)),
-            "rmse_last_quarter": np.sqrt(np.mean(ei[t >= 0.75 * sc.sim.T] ** 2)),
-            "peak_after_fault": np.max(np.abs(ei[after])),
-            "max_abs_error": np.max(np.abs(ei)),
-            "recovery_time": recovery,
-            "iae": np.trapezoid(np.abs(ei), t),
-        }
-        out[f"u{i + 1}"] = {
-            "u_peak": np.max(np.abs(u[:, i])), "ua_peak": np.max(np.abs(ua[:, i])),
-            "u_rms": np.sqrt(np.mean(u[:, i] ** 2)),
-            "chattering": np.sum(np.abs(np.diff(u[:, i]))) / (t[-1] - t[0]),
-            "u_peak_after_fault": np.max(np.abs(u[after, i])),
-            "eps_hat_final": result.eps_hat[-1, i],
-        }
+            band = sc.metrics.band
+        outside = np.flatnonzero(windows["_after_fault"] & (np.abs(ei) >= band))
+        if outside.size == 0:
+            y["recovery_time"] = 0.0
+        elif outside[-1] == t.size - 1:
+            y["recovery_time"] = math.inf
+        else:
+            y["recovery_time"] = t[outside[-1] + 1] - tf
+        y["recovery_band"] = band
+        out[f"y{i + 1}"], out[f"u{i + 1}"] = y, inp
     return out
 
 
-@pytest.mark.parametrize("case,overrides", [("paper-case2", {}), ("paper-case3", {"sim.T": 11.0}),
-                                            ("paper-case3", {"controller.robust_term": "tanh", "metrics.band": 0.3})])
+@pytest.mark.parametrize("case,overrides", [
+    ("paper-case2", {}),
+    ("paper-case3", {"sim.T": 11.0, "metrics.settling_time": 2.0}),
+    ("paper-case3", {"controller.robust_term": "tanh", "metrics.band": 0.3}),
+    ("paper-case3", {"controller.robust_term": "tanh", "actuator.limit": 20.0, "metrics.settling_time": 1.5,
+                     "metrics.recovery": "relative", "metrics.recovery_factor": 3.0}),
+])
 def test_streaming_metrics_match_numpy_formulas(case, overrides):
     result = fuzzyftc.simulate(fuzzyftc.load_scenario(case, overrides))
     m = result.metrics()
     expected = numpy_metrics(result)
     for name, values in expected.items():
         group = m["outputs"] if name.startswith("y") else m["inputs"]
+        windowed = {k for k in group[name] if k not in ("recovered",)}
+        assert windowed == set(values), (name, windowed ^ set(values))  # no metric left unchecked
         for key, value in values.items():
             measured = group[name][key]
             if math.isinf(value):
@@ -129,6 +149,8 @@ def test_streaming_metrics_match_numpy_formulas(case, overrides):
     # the band case recovers: a finite recovery time that the formula confirms
     if overrides.get("metrics.band") == 0.3:
         assert any(math.isfinite(m["outputs"][y]["recovery_time"]) for y in ("y1", "y2"))
+    if "actuator.limit" in overrides:  # the limit acts: saturation and a bounded applied torque
+        assert max(v["saturated_time"] for v in m["inputs"].values()) > 0
 
 
 def test_runs_in_lanes_are_bit_identical_to_single_runs(singles):

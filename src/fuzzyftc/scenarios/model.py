@@ -252,12 +252,22 @@ class SimConfig(Section):
 
 
 class MetricsConfig(Section):
-    """``[metrics]``: the recovery band and the fault time that splits the windows (SPEC 4)."""
+    """``[metrics]``: the times that split the metric windows and how recovery is measured (SPEC 4,
+    :mod:`fuzzyftc.metrics`)."""
 
-    band: Positive = Field(0.05, description="recovery band on |e| [rad]")
     fault_time: NonNegative | None = Field(
-        None, description="the time that splits the windows; none: the earliest fault onset"
+        None, description="start of the after-fault window [s]; none: the earliest fault onset"
     )
+    settling_time: Positive | None = Field(
+        None, description="end of the transient window [s], the swing-in from x(0); none: no transient window"
+    )
+    recovery: Literal["band", "relative"] = Field(
+        "band",
+        description="recovered when |e| stays within band (fixed), or within recovery_factor times the run's own "
+        "peak |e| between settling_time and the fault (relative)",
+    )
+    band: PositiveOrList = Field(0.05, description="the fixed recovery band on |e| (one, or one per output)")
+    recovery_factor: Positive = Field(2.0, description="k of the relative band: k max |e| before the fault")
 
 
 class Scenario(Section):
@@ -351,6 +361,7 @@ class Scenario(Section):
         if self.metrics.fault_time is None:
             starts = [f.start for f in self.faults] + [f.start for f in self.sensor_faults]
             set_resolved(self.metrics, "fault_time", min(starts) if starts else None)
+        self._check_metrics(plant)
         freeze_section(self)
         return self
 
@@ -362,6 +373,23 @@ class Scenario(Section):
         raw = thaw(scenario_to_dict(self))
         apply_overrides(raw, parse_overrides(overrides), self.name)
         return validate_scenario(raw, self.name)
+
+    def _check_metrics(self, plant):
+        m = self.metrics
+        _per_item("metrics.band", m.band, plant.q, "outputs")
+        if m.recovery != "relative":
+            return
+        if m.settling_time is None:
+            raise ValueError(
+                "metrics.recovery = 'relative' measures the band on the error between metrics.settling_time "
+                "and the fault: give metrics.settling_time"
+            )
+        if m.fault_time is not None and not m.settling_time < m.fault_time:
+            raise ValueError(
+                f"metrics.settling_time = {m.settling_time:g} is not before the fault at {m.fault_time:g} s: "
+                "metrics.recovery = 'relative' needs samples between them (a shorter settling_time, or "
+                "recovery = 'band')"
+            )
 
     def _check_plant_params(self, plant):
         for key, value in self.plant.params.items():

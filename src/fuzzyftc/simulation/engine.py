@@ -30,7 +30,7 @@ from ..faults.disturbance import gaussian_samples
 from ..faults.expressions import ProgramTable, compile_expression
 from ..faults.sensor import SensorFault, pack_sensor_faults
 from ..filters.butterworth import ButterworthFilter
-from ..metrics import MetricState, metric_settings, new_accumulators
+from ..metrics import new_metric_state
 from ..plants import Plant, PlantArrays, get_plant
 from ..references import pack_references
 from .kernel import kernel_for
@@ -297,15 +297,9 @@ def run_compiled(
     plant, controller = compiled.plant, compiled.controller
     rows = compiled.steps // log_every + 1 if log_every else 0
     logs = allocate_logs(rows, plant.n_states, plant.q, len(controller.signals))
-    outputs, inputs = new_accumulators(plant.q)
     scenario = compiled.scenario
-    final_states = np.zeros(sum(b.size for b in compiled.state_blocks))
-    metrics = MetricState(
-        metric_settings(scenario.metrics.fault_time, scenario.metrics.band, scenario.sim.T),
-        outputs,
-        inputs,
-        final_states,
-    )
+    metrics = new_metric_state(scenario, plant.q, sum(b.size for b in compiled.state_blocks))
+    outputs, inputs, final_states = metrics.outputs, metrics.inputs, metrics.final_states
     evaluate, compiled_expressions = evaluator_for(compiled.loop.programs, expressions)
     loop = compiled.loop._replace(
         sim=compiled.loop.sim._replace(log_every=int(log_every), compiled_expressions=compiled_expressions)

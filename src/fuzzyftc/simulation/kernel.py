@@ -393,7 +393,7 @@ def time_loop(plant, expressions, controller, loop, work, logs, metrics, status)
                     work.e_true[i] = yd[i, 0] - Z[offsets[i]]  # e_i (5), from the true output
                 for r in range(final_states.shape[0]):
                     final_states[r] = states_of_Z[r]
-                accumulate(k, t, work.e_true, u, ua, loop.limit, metrics.settings, metrics.outputs, metrics.inputs)
+                accumulate(k, t, work.e_true, u, ua, loop.limit, metrics)
                 if log_every > 0 and k % log_every == 0:
                     row = k // log_every
                     for j in range(n):

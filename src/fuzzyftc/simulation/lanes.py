@@ -212,7 +212,7 @@ def lanes_loop(dynamics, expressions, plant_arrays, controller, fuzzy, loop, wor
                         continue
                     for r in range(ms.final_states.shape[0]):
                         ms.final_states[r] = wk.Z[controller_offset + r]
-                    accumulate(k, t, wk.e_true, wk.u, wk.ua, lp.limit, ms.settings, ms.outputs, ms.inputs)
+                    accumulate(k, t, wk.e_true, wk.u, wk.ua, lp.limit, ms)
                     if k == steps:
                         status[v, PROGRESS] = k + 1
                         status[v, OUTCOME] = COMPLETED
@@ -273,20 +273,13 @@ def lanes_kernel_for(controller_type: type[Controller]):
 def lanes_arguments(compiled_runs, status, expressions: ExpressionMode = "auto") -> tuple:
     """The arguments of :func:`lanes_loop` for :data:`LANES` compiled scenarios of one
     :func:`lanes_key` (a group of fewer is padded by the caller), ``status`` ``(LANES, STATUS_SIZE)``."""
-    from ..metrics import MetricState, metric_settings, new_accumulators
+    from ..metrics import new_metric_state
 
     first = compiled_runs[0]
     plant = first.plant
     metrics, works = [], []
     for compiled in compiled_runs:
-        outputs, inputs = new_accumulators(plant.q)
-        final_states = np.zeros(sum(b.size for b in compiled.state_blocks))
-        sc = compiled.scenario
-        metrics.append(
-            MetricState(
-                metric_settings(sc.metrics.fault_time, sc.metrics.band, sc.sim.T), outputs, inputs, final_states
-            )
-        )
+        metrics.append(new_metric_state(compiled.scenario, plant.q, sum(b.size for b in compiled.state_blocks)))
         works.append(
             one_run.new_work(
                 compiled.Z0,

@@ -28,14 +28,14 @@ def available_metrics(scenario) -> set[str]:
     """The metric columns (``y1.rmse``, ``u1.energy``, ...) a run of ``scenario`` reports, known
     from its plant, controller and faults without running it."""
     from ..controllers import get_controller
-    from ..metrics import metrics_dict, new_accumulators
+    from ..metrics import metrics_dict, new_metric_state
     from ..plants import get_plant
 
     plant = get_plant(scenario.plant.name)
     controller = get_controller(scenario.controller.kind)
-    outputs, inputs = new_accumulators(plant.q)
+    state = new_metric_state(scenario, plant.q, 0)
     finals = {name: np.zeros(plant.q) for name in controller.final_metrics}
-    m = metrics_dict(scenario, plant, outputs, inputs, 2, None, finals)
+    m = metrics_dict(scenario, plant, state.outputs, state.inputs, 2, None, finals)
     return {f"{name}.{key}" for group in ("outputs", "inputs") for name, values in m[group].items() for key in values}
 
 
