@@ -85,6 +85,40 @@ def test_pid_double_integrator_matches_the_closed_form_to_fourth_order():
     assert np.ptp(r.x[:, 0]) > 0.9
 
 
+def test_pid_measured_derivative_matches_the_closed_form():
+    """derivative = "measured": D = kd (r' - y') from the measured velocity, so X = [y, y', I] with
+    y'' = kp (r - y) + I - kd y', I' = ki (r - y), integrated to fourth order; and it differs from
+    the filtered derivative (the option acts)."""
+    A = np.array([[0.0, 1.0, 0.0], [-KP, -KD, 1.0], [-KI, 0.0, 0.0]])
+    c = np.array([0.0, KP * REF, KI * REF])
+    augmented = np.zeros((4, 4))
+    augmented[:3, :3], augmented[:3, 3] = A, c
+    X0 = np.array([0.0, 0.0, 0.0, 1.0])
+    errors = []
+    for dt in (0.02, 0.01):
+        sc = pid_scenario(dt).replace({"controller.derivative": "measured"})
+        r = fuzzyftc.simulate(sc)
+        exact = np.array([(expm(augmented * tk) @ X0)[:3] for tk in r.t])
+        errors.append(np.max(np.abs(r.x[:, 0] - exact[:, 0])))
+        np.testing.assert_allclose(r.derivative[:, 0], -KD * r.x[:, 1], rtol=1e-12, atol=1e-12)
+    assert errors[-1] < 1e-6 and errors[0] / errors[1] > 12  # fourth order: a factor of about 16
+    filtered = fuzzyftc.simulate(pid_scenario(0.01))
+    assert np.max(np.abs(filtered.x[:, 0] - r.x[:, 0])) > 1e-3
+    with pytest.raises(fuzzyftc.ScenarioError, match="controller.derivative = 'measured'"):
+        validate_scenario({"plant": {"name": first_order_plant()}, "controller": {"kind": "pid", "derivative": "measured"}})
+
+
+def first_order_plant() -> str:
+    """``y' = u``: a plant whose velocity is not a state (registered once per process)."""
+    if "first-order-test" not in fuzzyftc.plant_names():
+        @fuzzyftc.plant_dynamics
+        def integrator(t, x, u, params, out):
+            out[0] = u[0]
+
+        fuzzyftc.register_plant(fuzzyftc.Plant(name="first-order-test", orders=(1,), dynamics=integrator))
+    return "first-order-test"
+
+
 def test_pid_sampled_integrator_is_forward_euler():
     dt = 0.01
     r = fuzzyftc.simulate(pid_scenario(dt, T=2.0, mode="sampled", substeps=4))

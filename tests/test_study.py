@@ -70,6 +70,63 @@ def test_tuning_finds_the_lqr_gains(evaluator, tmp_path):
     assert problem.scores(rows)[0][0] == pytest.approx(j_star, rel=0.005)
 
 
+U_BOUND = 1.5  # the peak command the constrained LQR problem allows
+
+
+def constrained_lqr_optimum(bound: float, rho: float = RHO) -> tuple[float, float, float]:
+    """``(kp, kd, J)``: the optimum of ``J = int e^2 + rho u^2 dt`` for PD control of ``y'' = u``
+    from a unit step, subject to ``max |u| <= bound`` below the LQR's ``kp = 1/sqrt(rho)``.
+
+    With the loop ``y'' + kd y' + kp y = 0`` from ``(1, 0)``: ``int y^2 = (kd^2 + kp) / (2 kp kd)``,
+    ``int y'^2 = kp / (2 kd)``, ``int y y' = -1/2``, so ``J = kd / (2 kp) + (1 + rho kp^2) / (2 kd)``.
+    The command peaks at t = 0 with ``kp`` (the derivative filter starts at e(0): no kick), so
+    the constraint is ``kp <= bound``, active below the unconstrained optimum; then
+    ``dJ/dkd = 0`` gives ``kd = sqrt(kp (1 + rho kp^2))`` and ``J = kd / kp``."""
+    kp = bound
+    kd = math.sqrt(kp * (1 + rho * kp**2))
+    return kp, kd, kd / (2 * kp) + (1 + rho * kp**2) / (2 * kd)
+
+
+def test_the_constrained_closed_form():
+    """J of the closed form at the LQR gains is J* = 1, and at the constrained optimum no kd does better."""
+    kp, kd = 2.0, 2.0
+    assert kd / (2 * kp) + (1 + RHO * kp**2) / (2 * kd) == pytest.approx(1.0)
+    kp, kd, j = constrained_lqr_optimum(U_BOUND)
+    for other in np.linspace(0.5 * kd, 2 * kd, 31):
+        assert other / (2 * kp) + (1 + RHO * kp**2) / (2 * other) >= j - 1e-15
+    assert j > 1.0
+
+
+@pytest.mark.parametrize("sampler, trials", [("cmaes", 200), ("tpe", 200)])
+def test_a_constraint_excludes_the_unconstrained_optimum(evaluator, tmp_path, sampler, trials):
+    """The LQR problem with max |u| <= 1.5: the chosen trial is the constrained optimum of the
+    closed form (CMA-ES through the penalty: gains within 3 %, J within 0.5 %; TPE with the
+    constraint native: J within 1 %), never an infeasible trial,
+    while the best trial ignoring the constraint is the LQR's, beyond the bound."""
+    from fuzzyftc.tuning.tuner import feasible_trials, objective_values, trial_scores
+
+    path = lqr_file(tmp_path, (f'sampler = "cmaes"', f'sampler = "{sampler}"'), ("trials = 96", f"trials = {trials}"))
+    path.write_text(path.read_text() + f"\n[[tune.constraints]]\nmetric = \"u1.u_peak\"\nmax = {U_BOUND}\n")
+    problem, spec = load_problem(path)
+    study = run_tuning(problem, f"sqlite:///{tmp_path / 'constrained.db'}", evaluator, spec.trials)
+    kp, kd, j = constrained_lqr_optimum(U_BOUND)
+    best = select_trial(study)
+    scores = trial_scores(best)
+    assert scores["violations"][0] <= 0 and scores["max(u1.u_peak) <= 1.5"] <= U_BOUND
+    feasible = feasible_trials(study)
+    assert best in feasible and len(feasible) < len(completed_trials(study))  # some trials were infeasible
+    assert objective_values(study, best)[0] == min(objective_values(study, t)[0] for t in feasible)
+    if sampler == "cmaes":
+        assert best.params["controller.kp"] == pytest.approx(kp, rel=0.03)
+        assert best.params["controller.kd"] == pytest.approx(kd, rel=0.03)
+        assert objective_values(study, best)[0] == pytest.approx(j, rel=0.005)
+    else:
+        assert objective_values(study, best)[0] == pytest.approx(j, rel=0.01)
+    free = select_trial(study, constrained=False)
+    assert trial_scores(free)["max(u1.u_peak) <= 1.5"] > U_BOUND
+    assert objective_values(study, free)[0] < j  # the unconstrained optimum J* = 1 is below
+
+
 def test_resume_continues_the_trial_count(evaluator, tmp_path):
     problem, _ = load_problem(EXAMPLES / "tune_pd_lqr.toml")
     problem.options = problem.options.model_copy(update={"sampler": "tpe"})

@@ -4,10 +4,16 @@ anti-windup (Astrom and Hagglund, *Advanced PID Control*, 2006, Secs. 3.3 and 3.
 Per subsystem ``i``, with ``e = y_di - y_i`` (5) from the measured output::
 
     u_i  = kp e + I + D                          (the command, before the actuator limit)
-    D    = kd N (e - w),     w' = N (e - w)      (derivative through a first-order filter of bandwidth N)
+    D    = kd N (e - w),     w' = N (e - w)      (derivative = "filtered": e' through a first-order
+                                                  filter of bandwidth N, the output alone measured)
+    D    = kd (y_di' - z_i2)                      (derivative = "measured": the measured velocity,
+                                                  the state the other controllers read too)
     I'   = ki e + (sat(u_i) - u_i) / T_t         (anti_windup = "back-calculation", the default)
     I'   = 0 while saturated and ki e drives u further out, else ki e     ("clamping")
     I'   = ki e                                  ("none")
+
+With ``derivative = "measured"`` the filter state still runs (unused), so that the state layout
+does not depend on the option; it needs subsystems of order 2 or more (a measured ``e'``).
 
 ``sat`` is the scenario's actuator limit (``[actuator] limit``; without one the anti-windup
 never acts). ``D`` is ``kd e'`` low-passed at ``N`` rad/s: ``D(s) = kd s / (1 + s/N) e(s)``; its
@@ -33,6 +39,9 @@ from .base import Controller, ControllerConfig, StateBlock, per_subsystem
 AntiWindup = Literal["back-calculation", "clamping", "none"]
 ANTI_WINDUP = get_args(AntiWindup)
 BACK_CALCULATION, CLAMPING, NO_ANTI_WINDUP = range(3)
+Derivative = Literal["filtered", "measured"]
+DERIVATIVES = get_args(Derivative)
+FILTERED, MEASURED = range(2)
 
 
 class PidConfig(ControllerConfig):
@@ -43,6 +52,10 @@ class PidConfig(ControllerConfig):
     kp: RealOrList = Field(100.0, description="proportional gain (a number, or one per subsystem), >= 0")
     ki: RealOrList = Field(50.0, description="integral gain, >= 0")
     kd: RealOrList = Field(20.0, description="derivative gain, >= 0")
+    derivative: Derivative = Field(
+        "filtered",
+        description="the derivative term's e': filtered from the output, or measured (the velocity state, order >= 2)",
+    )
     derivative_filter: Positive = Field(50.0, description="bandwidth N of the derivative's first-order filter [rad/s]")
     anti_windup: AntiWindup = Field(
         "back-calculation", description="what the integrator does while the actuator limit saturates the command"
@@ -62,6 +75,7 @@ class PidConfig(ControllerConfig):
 
 class PidData(NamedTuple):
     offsets: np.ndarray  # (q,) int
+    derivative_source: int  # FILTERED or MEASURED
     kp: np.ndarray  # (q,)
     ki: np.ndarray
     kd: np.ndarray
@@ -94,6 +108,11 @@ class Pid(Controller):
             value = getattr(config, key)
             if isinstance(value, list) and len(value) != plant.q:
                 raise ValueError(f"controller.{key} = {value}: give one number or {plant.q} (one per subsystem)")
+        if config.derivative == "measured" and min(plant.orders) < 2:
+            raise ValueError(
+                f"controller.derivative = 'measured': {plant.name} has a subsystem of order 1, whose velocity is "
+                "not a state; use 'filtered'"
+            )
         return config
 
     def states(self, config, plant):
@@ -113,6 +132,7 @@ class Pid(Controller):
         rate = [1.0 / _tracking_time(p, i, d, config.tracking_time) for p, i, d in zip(kp, ki, kd)]
         return PidData(
             offsets=np.asarray(plant.offsets, np.int64),
+            derivative_source=DERIVATIVES.index(config.derivative),
             kp=kp,
             ki=ki,
             kd=kd,
@@ -130,7 +150,10 @@ class Pid(Controller):
             e = yd[i, 0] - z[data.offsets[i]]  # e_i = y_di - y_i, eq. (5)
             integral = states[i]
             filtered = states[q + i]
-            derivative = data.kd[i] * data.bandwidth * (e - filtered)
+            if data.derivative_source == MEASURED:
+                derivative = data.kd[i] * (yd[i, 1] - z[data.offsets[i] + 1])  # e' from the measured velocity
+            else:
+                derivative = data.kd[i] * data.bandwidth * (e - filtered)
             command = data.kp[i] * e + integral + derivative
             u[i] = command
             limited = min(max(command, -data.limit[i]), data.limit[i])

@@ -108,7 +108,7 @@ def trials_frame(study):
 def write_outputs(problem: TuningProblem, study, out: Path) -> Path:
     """Write ``best.toml``, ``trials.csv`` and (several objectives) ``pareto.csv`` into ``out``;
     returns the path of ``best.toml``."""
-    from .tuner import select_trial
+    from .tuner import pareto_trials, select_trial
 
     chosen = select_trial(study)
     scenario = problem.candidate_scenario(chosen.params, name=f"{problem.name}-best")
@@ -121,7 +121,7 @@ def write_outputs(problem: TuningProblem, study, out: Path) -> Path:
     frame = trials_frame(study)
     write_atomic(out / "trials.csv", frame.to_csv(index=False, float_format="%.10g").encode())
     if len(study.directions) > 1:
-        front = {t.number for t in study.best_trials}
+        front = {t.number for t in pareto_trials(study)}
         write_atomic(
             out / "pareto.csv", frame[frame["number"].isin(front)].to_csv(index=False, float_format="%.10g").encode()
         )

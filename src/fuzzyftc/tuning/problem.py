@@ -51,10 +51,10 @@ def run_values(rows, objective: Objective, failure: float) -> np.ndarray:
     complete or the value is not finite."""
     total = np.zeros(len(rows))
     for term in objective.all_terms:
-        columns = metric_columns(term.metric, rows.columns)
+        columns = metric_columns(term.column, rows.columns)
         if not columns:
             raise TuningError(
-                f"metric {term.metric!r}: not a metric of these runs; they have: "
+                f"metric {term.column!r}: not a metric of these runs; they have: "
                 f"{', '.join(sorted({c.split('.', 1)[1] for c in rows.columns if '.' in c}))}"
             )
         values = rows[columns].apply(lambda c: c.astype(float)).to_numpy(dtype=float)
@@ -65,19 +65,44 @@ def run_values(rows, objective: Objective, failure: float) -> np.ndarray:
     return np.where(completed & np.isfinite(total), total, failure)
 
 
+#: the attribute of a trial's scores holding its constraint violations (``value - max`` each)
+VIOLATIONS = "violations"
+
+
 def score_rows(rows, options: TuneOptions) -> tuple[list[float], dict[str, Any]]:
     """``(objective values, attributes)`` of one candidate from its runs' rows: the values in the
-    order of ``options.objectives``; the attributes hold every objective and monitor by label,
-    the number of runs and of failed runs (diverged or raised)."""
-    values, attrs = [], {}
-    for j, objective in enumerate([*options.objectives, *options.monitors]):
+    order of ``options.objectives``; the attributes hold every objective, monitor and constraint
+    by label, the constraints' violations (``value - max``: positive where violated) under
+    :data:`VIOLATIONS`, the number of runs and of failed runs (diverged or raised)."""
+    values: list[float] = []
+    attrs: dict[str, Any] = {}
+    for j, objective in enumerate([*options.objectives, *options.monitors, *options.constraints]):
         value = statistic(run_values(rows, objective, options.failure), objective.statistic)
         attrs[objective.label] = value
         if j < len(options.objectives):
             values.append(value)
+    attrs[VIOLATIONS] = [attrs[c.label] - c.max for c in options.constraints]
     attrs["runs"] = int(len(rows))
     attrs["failed_runs"] = int((rows["outcome"] != "completed").sum())
     return values, attrs
+
+
+def feasible(attrs: dict) -> bool:
+    """Whether a candidate's scores meet every constraint (no violation above 0; none given: yes)."""
+    return all(v <= 0.0 for v in attrs.get(VIOLATIONS, ()))
+
+
+def penalised(values: list[float], attrs: dict, options: TuneOptions) -> list[float]:
+    """The objective values a sampler without native constraints sees (CMA-ES, the swarm):
+    ``value + failure * sum_j max(0, violation_j / max(|max_j|, 1e-12))`` (minimised; subtracted
+    for an objective maximised). An infeasible candidate is thus worse than any feasible one of
+    a sane objective, and less infeasible ones are better: the search is pulled into the
+    feasible set. Rank-based methods (CMA-ES) see only the order."""
+    excess = sum(max(0.0, v) / max(abs(c.max), 1e-12) for v, c in zip(attrs.get(VIOLATIONS, ()), options.constraints))
+    if not excess:
+        return list(values)
+    signs = [1.0 if o.direction == "minimize" else -1.0 for o in options.objectives]
+    return [v + s * options.failure * excess for v, s in zip(values, signs)]
 
 
 @dataclass
@@ -172,12 +197,12 @@ class TuningProblem:
             if self.score is not None:
                 continue
             names = available_metrics(scenario)
-            for objective in [*self.options.objectives, *self.options.monitors]:
+            for objective in [*self.options.objectives, *self.options.monitors, *self.options.constraints]:
                 for term in objective.all_terms:
-                    if not metric_columns(term.metric, names):
+                    if not metric_columns(term.column, names):
                         suffixes = sorted({n.split(".", 1)[1] for n in names})
                         raise TuningError(
-                            f"{label}: objective {objective.label!r}: metric {term.metric!r} is not "
+                            f"{label}: objective {objective.label!r}: metric {term.column!r} is not "
                             f"reported by this run; it reports {', '.join(sorted(names))} "
                             f"(or without prefix: {', '.join(suffixes)})"
                         )

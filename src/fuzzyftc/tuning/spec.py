@@ -136,12 +136,28 @@ class Parameter(Table):
         return (value - low) / (high - low)
 
 
+#: the metric windows of :mod:`fuzzyftc.metrics` an objective or constraint may name
+Window = Literal["whole", "transient", "steady", "before_fault", "after_fault", "last_quarter"]
+
+
+def windowed(metric: str, window: str | None) -> str:
+    """The metric's name over ``window`` (:data:`fuzzyftc.metrics.WINDOW_SUFFIX`): ``rmse`` over
+    ``after_fault`` is ``rmse_after_fault``; no window or ``whole``: the metric itself."""
+    return metric if window in (None, "whole") else f"{metric}_{window}"
+
+
 class Term(Table):
     """One term ``weight * metric^power`` of an objective."""
 
     metric: str = Field(min_length=1, description="a metric: y1.rmse (one column) or rmse (combined over outputs)")
+    window: Window | None = Field(None, description="the window it is taken over (default: the objective's)")
     weight: Real = Field(1.0, description="its weight")
     power: Real = Field(1.0, description="its power")
+
+    @property
+    def column(self) -> str:
+        """The metric over its window: what the rows are read for (``rmse_after_fault``)."""
+        return windowed(self.metric, self.window)
 
 
 class Objective(Table):
@@ -150,6 +166,11 @@ class Objective(Table):
     name: str | None = Field(None, description="its name in tables (default: the metric and statistic)")
     metric: str | None = Field(None, description="a metric: y1.rmse (one column) or rmse (over outputs, see across)")
     terms: list[Term] | None = Field(None, description="or a weighted sum of metrics, weight * metric^power")
+    window: Window | None = Field(
+        None,
+        description="the window its metrics are taken over: whole (default), transient, steady, before_fault, "
+        "after_fault or last_quarter",
+    )
     statistic: str = Field("mean", description="over the runs: mean, median, max, min, std or pNN (a percentile)")
     across: Literal["max", "mean", "sum"] = Field(
         "max",
@@ -172,21 +193,46 @@ class Objective(Table):
 
     @property
     def all_terms(self) -> list[Term]:
-        """Its terms (``metric`` alone: one term of weight and power 1)."""
-        return list(self.terms) if self.terms is not None else [Term(metric=self.metric)]
+        """Its terms (``metric`` alone: one term of weight and power 1), each with its window
+        (a term's own, else the objective's)."""
+        terms = list(self.terms) if self.terms is not None else [Term(metric=self.metric)]
+        return [t if t.window is not None else t.model_copy(update={"window": self.window}) for t in terms]
 
     @property
     def label(self) -> str:
         """Its name in tables: ``name``, or the statistic of its terms (``mean(y1.rmse)``)."""
-        if self.name:
-            return self.name
-        body = " + ".join(_term_label(t) for t in self.all_terms)
-        return f"{self.statistic}({body})"
+        return self.name or self.formula
+
+    @property
+    def formula(self) -> str:
+        """The statistic of its terms, ``mean(y1.rmse_after_fault)``."""
+        return f"{self.statistic}({' + '.join(_term_label(t) for t in self.all_terms)})"
 
 
 def _term_label(term: Term) -> str:
-    text = term.metric if term.power == 1 else f"{term.metric}^{term.power:g}"
+    text = term.column if term.power == 1 else f"{term.column}^{term.power:g}"
     return text if term.weight == 1 else f"{term.weight:g} {text}"
+
+
+class Constraint(Objective):
+    """One ``[[tune.constraints]]`` entry: ``statistic`` over the training runs of a metric (or
+    weighted sum of metrics) over its ``window`` must stay at or below ``max``.
+
+    A candidate that violates a constraint is never chosen while a feasible one exists. TPE and
+    NSGA-II take the constraints natively (Optuna's ``constraints_func``: the violation
+    ``value - max`` of each, feasible when none is positive); CMA-ES and the particle swarm see a
+    penalised objective (:func:`fuzzyftc.tuning.problem.penalised`); random sampling ignores
+    them and only the choice of the best respects them.
+    """
+
+    statistic: str = Field("max", description="over the training runs (default max: every run within the limit)")
+    max: Real = Field(description="the largest value allowed")
+    direction: Literal["minimize"] = Field("minimize", description="constraints bound a value from above")
+
+    @property
+    def label(self) -> str:
+        """Its name in tables: ``name``, or ``statistic(metric) <= max``."""
+        return self.name or f"{self.formula} <= {self.max:g}"
 
 
 class ScenarioSet(Table):
@@ -226,6 +272,9 @@ class TuneOptions(Table):
     monitors: list[Objective] = Field(
         default_factory=list, description="computed and recorded per candidate, not optimised"
     )
+    constraints: list[Constraint] = Field(
+        default_factory=list, description="limits a chosen candidate must meet (metric, window, max, statistic)"
+    )
 
     @model_validator(mode="after")
     def _sampler_fits(self):
@@ -234,9 +283,9 @@ class TuneOptions(Table):
                 f"sampler = {self.sampler!r} optimises one objective; {len(self.objectives)} are "
                 "given (use nsga2 or tpe for a Pareto front)"
             )
-        labels = [o.label for o in [*self.objectives, *self.monitors]]
+        labels = [o.label for o in [*self.objectives, *self.monitors, *self.constraints]]
         if len(set(labels)) != len(labels):
-            raise ValueError(f"objectives and monitors need distinct names; got {labels}")
+            raise ValueError(f"objectives, monitors and constraints need distinct names; got {labels}")
         return self
 
 

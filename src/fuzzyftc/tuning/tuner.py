@@ -17,11 +17,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from .optimizers import Swarm, make_sampler, optuna_distributions
-from .problem import TuningProblem
+from .problem import VIOLATIONS, TuningProblem, feasible, penalised
 from .spec import TuningError
 
 PROBLEM_ATTR = "fuzzyftc.problem"  # the study's user attribute holding the problem's hash
 SCORES_ATTR = "scores"  # a trial's user attribute holding its monitors, runs and failed runs (one write)
+#: samplers that take constraints natively (Optuna's constraints_func); the others see a penalty
+NATIVE_CONSTRAINTS = ("tpe", "nsga2")
+PENALISED = ("cmaes", "pso")
+
+
+def trial_violations(trial) -> list[float]:
+    """A trial's constraint violations (``value - max`` each; feasible when none is positive), as
+    Optuna's ``constraints_func`` reads them from the scores told with the trial."""
+    return list(trial.user_attrs.get(SCORES_ATTR, {}).get(VIOLATIONS, []))
 
 
 @dataclass
@@ -47,7 +56,13 @@ def open_study(problem: TuningProblem, storage: str, resume: bool, sampler_seed:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     logging.getLogger("optuna").setLevel(logging.WARNING)
     options = problem.options
-    sampler = make_sampler(options.sampler, options.seed if sampler_seed is None else sampler_seed, options.population)
+    native = options.constraints and options.sampler in NATIVE_CONSTRAINTS
+    sampler = make_sampler(
+        options.sampler,
+        options.seed if sampler_seed is None else sampler_seed,
+        options.population,
+        constraints_func=trial_violations if native else None,
+    )
     try:
         names = optuna.study.get_all_study_names(storage=storage)
     except Exception as exc:  # an unreachable database, a bad URL
@@ -176,6 +191,8 @@ def run_tuning(
             raise
         for trial, (values, attrs) in zip(asked, scored):
             trial.set_user_attr(SCORES_ATTR, attrs)  # one database write, not one per attribute
+            if options.sampler in PENALISED:
+                values = penalised(values, attrs, options)
             study.tell(trial, values)
             if swarm is not None:
                 swarm.tell(trial.number, values[0])
@@ -187,32 +204,83 @@ def run_tuning(
 
 
 def best_values(study) -> list[float] | None:
-    if len(study.directions) > 1:
+    """The best (feasible, where there are constraints) objective value so far, for progress."""
+    if len(study.directions) > 1 or not completed_trials(study):
         return None
-    try:
-        return [study.best_value]
-    except ValueError:  # no completed trial yet
-        return None
+    return objective_values(study, select_trial(study))
 
 
-def select_trial(study):
-    """The trial a tuning run hands on: the best one for one objective; for several, the knee of
-    the Pareto front (the front's trial closest to the ideal point once each objective is scaled
-    to [0, 1] over the front, a choice that does not depend on the objectives' units)."""
-    if len(study.directions) == 1:
-        return study.best_trial
-    front = study.best_trials
-    if not front:
+def objective_values(study, trial) -> list[float]:
+    """A trial's objective values as scored, before any penalty a sampler was told
+    (:func:`~fuzzyftc.tuning.problem.penalised`)."""
+    labels = study.user_attrs.get("objectives") or []
+    scores = trial_scores(trial)
+    if labels and all(label in scores for label in labels):
+        return [float(scores[label]) for label in labels]
+    return list(trial.values)
+
+
+def feasible_trials(study) -> list:
+    """The completed trials that meet every constraint (all of them when there are none)."""
+    return [t for t in completed_trials(study) if feasible(trial_scores(t))]
+
+
+def total_violation(trial) -> float:
+    """The sum of a trial's positive constraint violations (0 for a feasible trial)."""
+    return float(sum(max(0.0, v) for v in trial_scores(trial).get(VIOLATIONS, ())))
+
+
+def candidate_pool(study, constrained: bool = True) -> list:
+    """The completed trials a choice is made from: with ``constrained``, the feasible ones (if
+    none is feasible, those of least total violation); else all."""
+    trials = completed_trials(study)
+    if not trials:
         raise TuningError(f"study {study.study_name!r}: no completed trial")
+    if not constrained:
+        return trials
+    pool = [t for t in trials if feasible(trial_scores(t))]
+    if pool:
+        return pool
+    least = min(total_violation(t) for t in trials)
+    return [t for t in trials if total_violation(t) == least]
+
+
+def pareto_trials(study, constrained: bool = True) -> list:
+    """The non-dominated trials of :func:`candidate_pool` in their objectives as scored, in trial order."""
+    pool = candidate_pool(study, constrained)
+    values = _minimised(study, pool)
+    return [t for j, t in enumerate(pool) if not _dominated(values, j)]
+
+
+def _minimised(study, trials):
     import numpy as np
 
-    values = np.array([t.values for t in front], dtype=float)
     signs = np.array([1.0 if d.name == "MINIMIZE" else -1.0 for d in study.directions])
-    values = values * signs
-    low, high = values.min(axis=0), values.max(axis=0)
-    scaled = (values - low) / np.where(high > low, high - low, 1.0)
-    distance = np.sqrt((scaled**2).sum(axis=1))
-    return front[int(np.argmin(distance))]
+    return np.array([objective_values(study, t) for t in trials], dtype=float).reshape(len(trials), -1) * signs
+
+
+def select_trial(study, constrained: bool = True):
+    """The trial a tuning run hands on: among :func:`candidate_pool` (the feasible trials), the
+    best one for one objective; for several, the knee of their Pareto front (the front's trial
+    closest to the ideal point once each objective is scaled to [0, 1] over the front, a choice
+    that does not depend on the objectives' units). Values are compared as scored, not as
+    penalised for a sampler. ``constrained = False`` ignores the constraints (the unconstrained
+    choice from the same trials)."""
+    import numpy as np
+
+    if len(study.directions) == 1:
+        pool = candidate_pool(study, constrained)
+        return pool[int(np.argmin(_minimised(study, pool)[:, 0]))]  # the first of equal values, as Optuna's
+    front = pareto_trials(study, constrained)
+    points = _minimised(study, front)
+    low, high = points.min(axis=0), points.max(axis=0)
+    scaled = (points - low) / np.where(high > low, high - low, 1.0)
+    return front[int(np.argmin(np.sqrt((scaled**2).sum(axis=1))))]
+
+
+def _dominated(values, j: int) -> bool:
+    """Whether row ``j`` of ``values`` (minimised) is dominated by another row."""
+    return bool((((values <= values[j]).all(axis=1)) & ((values < values[j]).any(axis=1))).any())
 
 
 def trial_runs(study) -> int:
