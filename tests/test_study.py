@@ -22,7 +22,6 @@ from fuzzyftc.campaigns import RunEvaluator
 from fuzzyftc.cli import EXIT_BAD_INPUT, app
 from fuzzyftc.study import plan_study, ranking, read_study_file, run_study, scenario_identity
 from fuzzyftc.tuning import TuningError, completed_trials, load_problem, run_tuning, select_trial, write_outputs
-from fuzzyftc.tuning.files import read_base
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -199,9 +198,12 @@ SMALL_STUDY = """
 name = "small"
 base = "paper-case3"
 set = { "actuator.limit" = 50.0, "sim.T" = 8.0 }
+settling_time = 2.0
 budget = 24
 batch = 4
 seed = 7
+tuning_seeds = 2
+pareto_points = 0
 [[study.objectives]]
 metric = "rmse"
 [[study.monitors]]
@@ -242,9 +244,10 @@ def small_plan(tmp_path, text=SMALL_STUDY):
 
 
 def test_same_study_same_seed_same_ranking_and_equal_runs(evaluator, tmp_path, monkeypatch):
-    """Two runs of one study: the same tuned parameters and the same ranking; every simulated run
-    is counted as it is sent to the engine, by controller kind: each controller got the same
-    number for tuning (trials x training runs) and the same for testing."""
+    """Two runs of one study: the same tuned parameters for every controller and tuning seed and
+    the same rankings; every simulated run is counted as it is sent to the engine, by controller
+    kind: each controller got the same number for tuning (tuning seeds x trials x training runs)
+    and the same for testing (tuning seeds x two choices x test runs)."""
     sent = Counter()
     evaluate = RunEvaluator.evaluate
 
@@ -254,28 +257,134 @@ def test_same_study_same_seed_same_ranking_and_equal_runs(evaluator, tmp_path, m
 
     monkeypatch.setattr(RunEvaluator, "evaluate", counting)
     plan = small_plan(tmp_path)
-    assert plan.trials == 8 and plan.train_runs == 3 and len(plan.test_runs) == 4
+    assert plan.trials == 8 and plan.train_runs == 3 and len(plan.test_runs) == 4 and plan.seeds == [7, 8]
     first = run_study(plan, f"sqlite:///{tmp_path / 'a.db'}", evaluator)
-    assert sent == {"pid": 8 * 3 + 4, "smc": 8 * 3 + 4}
-    assert first.tuning_runs == {"pid": 24, "smc": 24}
+    assert sent == {"pid": 2 * 8 * 3 + 2 * 2 * 4, "smc": 2 * 8 * 3 + 2 * 2 * 4}
+    assert first.tuning_runs == {"pid": 48, "smc": 48}
+    assert set(first.best["pid"]) == {7, 8} and first.best["pid"][7] != first.best["pid"][8]
     second = run_study(small_plan(tmp_path), f"sqlite:///{tmp_path / 'b.db'}", evaluator)
-    assert first.best == second.best
-    a, b = ranking(first.test_rows, "rmse", 7), ranking(second.test_rows, "rmse", 7)
-    assert list(a["controller"]) == list(b["controller"])
-    np.testing.assert_array_equal(a["rmse"].to_numpy(), b["rmse"].to_numpy())
+    assert first.best == second.best and first.unconstrained == second.unconstrained
+    for tuning_seed in (7, 8):
+        pick = lambda rows: rows[(rows["tuning_seed"] == tuning_seed) & (rows["choice"] == "constrained")]
+        a, b = ranking(pick(first.test_rows), "rmse", 7), ranking(pick(second.test_rows), "rmse", 7)
+        assert list(a["controller"]) == list(b["controller"])
+        np.testing.assert_array_equal(a["rmse"].to_numpy(), b["rmse"].to_numpy())
+
+
+def test_within_set_bootstrap_is_the_exact_bootstrap_distribution():
+    """Two test sets of 3 and 4 runs: the 3^3 x 4^4 = 6912 resamples that keep each set's size
+    are equally likely; the interval of stratified_bootstrap is their exact 2.5 % and 97.5 %
+    quantiles. Resampling the 7 runs as if independent (scipy's bootstrap) mixes the sets and
+    gives a wider interval."""
+    import itertools
+
+    from scipy.stats import bootstrap
+
+    from fuzzyftc.study.stats import stratified_bootstrap
+
+    a, b = [1.0, 2.0, 4.0], [10.0, 13.0, 11.0, 17.0]
+    exact = np.array([(sum(a[i] for i in ia) + sum(b[i] for i in ib)) / 7
+                      for ia in itertools.product(range(3), repeat=3) for ib in itertools.product(range(4), repeat=4)])
+    mean, low, high = stratified_bootstrap(a + b, ["a"] * 3 + ["b"] * 4, seed=1, resamples=200_000)
+    assert mean == pytest.approx(np.mean(a + b))
+    np.testing.assert_allclose([low, high], np.quantile(exact, [0.025, 0.975]), atol=1e-12)
+    naive = bootstrap((np.array(a + b),), np.mean, n_resamples=20_000, method="percentile",
+                      random_state=np.random.default_rng(1)).confidence_interval
+    assert naive.high - naive.low > 2 * (high - low)
+
+
+def test_paired_comparison_pairs_runs_and_tests_the_differences():
+    """Two controllers on two sets x 6 seeds; the other is 1.5 times the leader on every run: ratio
+    1.5 with a degenerate interval, Wilcoxon p = 2 / 2^12 (all 12 differences of one sign)."""
+    import pandas as pd
+
+    from fuzzyftc.study.stats import paired_comparison
+
+    rng = np.random.default_rng(3)
+    rows = []
+    for s in ("a", "b"):
+        for seed in range(6):
+            value = rng.uniform(1, 2)
+            rows += [{"controller": "lead", "set": s, "seed": seed, "outcome": "completed", "y1.rmse": value},
+                     {"controller": "other", "set": s, "seed": seed, "outcome": "completed", "y1.rmse": 1.5 * value}]
+    pair = paired_comparison(pd.DataFrame(rows), "rmse", "lead", "other", seed=0)
+    assert pair["pairs"] == 12 and pair["other_better"] == 0
+    assert pair["ratio"] == pytest.approx(1.5) and pair["low"] == pytest.approx(1.5) and pair["high"] == pytest.approx(1.5)
+    assert pair["wilcoxon_p"] == pytest.approx(2 / 2**12)
+
+
+def test_held_out_sets_are_labelled_interpolation_or_extrapolation(tmp_path):
+    """Other magnitudes, onsets or a training fault alone: interpolation; another fault kind, a
+    plant that differs, another mode or a noisy measurement: extrapolation, with the reason; the
+    model-based controller keeps the nominal model where the plant differs."""
+    text = SMALL_STUDY.replace('name = "smc"\nset = { "controller.kind" = "smc" }\n'
+                               'parameters = [{ key = "controller.gain", low = 1.0, high = 50.0, log = true }]',
+                               'name = "ct"\nset = { "controller.kind" = "computed-torque", "controller.K" = [4.0, 4.0] }\n'
+                               'parameters = [{ key = "controller.K.0", low = 1.0, high = 50.0, log = true }]')
+    text += """
+[[study.test]]
+name = "stuck"
+set = { "faults" = [{ kind = "stuck", target = "u2", start = 6.0, end = 7.0 }] }
+seeds = [3]
+[[study.test]]
+name = "effectiveness-alone"
+set = { "faults" = [{ kind = "loss_of_effectiveness", target = "u1", start = 5.0, rho = 0.5 }] }
+seeds = [3]
+[[study.test]]
+name = "heavier"
+set = { "plant.params.m1" = 2.6 }
+seeds = [3]
+[[study.test]]
+name = "sampled"
+set = { "sim.mode" = "sampled" }
+seeds = [3]
+[[study.test]]
+name = "noisy"
+set = { "measurement_noise.variance" = 1e-4 }
+seeds = [3]
+"""
+    plan = small_plan(tmp_path, text)
+    labels = {run.set: (run.group, run.reasons) for run in plan.test_runs}
+    assert labels["bias-5"] == ("interpolation", ()) and labels["bias-3-other-seeds"] == ("interpolation", ())
+    assert labels["effectiveness-alone"] == ("interpolation", ())  # a training fault alone, on one actuator
+    assert labels["stuck"] == ("extrapolation", ("faults not in training: stuck on u2",))
+    assert labels["heavier"] == ("extrapolation", ("plant parameters: m1 2.0 -> 2.6",))
+    assert labels["sampled"][0] == "extrapolation" and "sim.mode sampled" in labels["sampled"][1][0]
+    assert labels["noisy"] == ("extrapolation", ("measurement noise (training: none)",))
+    from fuzzyftc.scenarios.loader import validate_scenario
+
+    index = [run.set for run in plan.test_runs].index("heavier")
+    ct = validate_scenario(plan.test_raws("ct", {"controller.K.0": 4.0})[index])
+    assert ct.plant.params["m1"] == 2.6 and ct.controller.model_params == {"m1": 2.0}  # the nominal model
+    ct_on_bias = validate_scenario(plan.test_raws("ct", {"controller.K.0": 4.0})[0])
+    assert ct_on_bias.controller.model_params == {}
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('name = "smc"', 'name = "../../x"'), "a controller's name names its files"),
+    (('name = "smc"', 'name = "/tmp/x"'), "a controller's name names its files"),
+    (('set = { "controller.kind" = "smc" }', 'set = { "controller.kind" = "smc", "seed" = 3 }'),
+     "key 'seed' is not the controller's"),
+    (('{ key = "controller.gain", low = 1.0', '{ key = "faults.0.value", low = 1.0'),
+     "key 'faults.0.value' is not the controller's"),
+    (('set = { "faults.0.value" = 5.0 }', 'set = { "faults.0.value" = 5.0, "controller.kp" = 3.0 }'),
+     "key 'controller.kp' belongs to the controllers"),
+])
+def test_controller_entries_cannot_change_the_world_or_leave_the_folder(tmp_path, edit, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(SMALL_STUDY.replace(*edit, 1))
+    done = runner.invoke(app, ["study", str(path), "--out", str(tmp_path / "out")])
+    assert done.exit_code == EXIT_BAD_INPUT, done.output
+    assert message in " ".join(done.output.split()), done.output
+    assert not (tmp_path / "x").exists()
 
 
 def test_the_test_set_shares_no_scenario_with_the_training_set(tmp_path):
     spec = read_study_file(STUDIES / "default.toml")
     plan = plan_study(spec, STUDIES, "default")
-    _, base = read_base(spec.base, STUDIES, "default")
-    from fuzzyftc.tuning.files import expand_sets
-    from fuzzyftc.scenarios.loader import apply_overrides
-
-    shared = apply_overrides(copy.deepcopy(base), dict(spec.set))
-    train = {scenario_identity(raw, "train") for raw in expand_sets(shared, spec.train, "train")}
+    train = {scenario_identity(raw, "train") for problem in plan.problems.values() for raw in problem.runs}
     test = {scenario_identity(run.raw, "test") for run in plan.test_runs}
-    assert len(train) == 4 and len(test) == len(plan.test_runs) == 60
+    assert len(train) == 4 and len(test) == len(plan.test_runs) == 144  # the controllers share the world
     assert not train & test
     # a test set that repeats a training run (same fault and seed, the value written another way) is refused
     leaky = SMALL_STUDY.replace('set = { "faults.0.value" = 5.0 }\nseeds = [3, 4]', 'set = { "faults.0.value" = 1 }\nseeds = [1]')
@@ -298,19 +407,28 @@ def test_bad_study_files_exit_2_naming_the_key(tmp_path, edit, message):
 
 
 def test_default_study_quick(tmp_path):
+    """The shipped default study with --quick: equal runs per controller, a ranking per tuning seed
+    and choice on the post-fault window, a verdict, the machine recorded, six figures."""
     out = tmp_path / "study"
     done = cli("study", str(STUDIES / "default.toml"), "--out", str(out), "--quick", "--workers", "2")
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
     runs = summary["simulated_runs"]
     assert len({(v["tuning"], v["test"]) for v in runs.values()}) == 1  # the same for every controller
-    assert runs["pid"] == {"tuning": 32, "test": 4}
+    assert runs["pid"]["tuning"] == 2 * 32 and runs["pid"]["test"] == 2 * 2 * 4  # seeds x choices x runs
+    assert summary["primary"] == "rmse_after_fault" and summary["window"] == "after_fault"
+    assert [(r["tuning_seed"], r["choice"]) for r in summary["rankings"]] == [
+        (1, "constrained"), (2, "constrained"), (1, "unconstrained"), (2, "unconstrained")]
     assert [r["rank"] for r in summary["ranking"]] == [1, 2, 3, 4, 5]
-    leader = summary["ranking"][0]["controller"]
-    assert summary["verdict"][0].startswith(f"{leader} ranks first")
+    assert summary["verdict"][0].startswith(("With the limits of tuning", "No controller leads"))
+    assert {d["controller"] for d in summary["deployability"]} == set(runs)
+    assert summary["machine"]["llvm_cpu"] and "numba" in summary["machine"]["versions"]
+    assert "optuna" in summary["machine"]["versions"] and summary["peak_memory_mb"]["main"] > 0
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 3 and "Verdict" in html
+    assert html.count("data:image/png;base64,") == 6 and "Verdict" in html
+    leader = summary["ranking"][0]["controller"]
     assert cli("run", str(out / "best" / f"{leader}.toml"), "--out", str(tmp_path / "run")).returncode == 0
+    assert (out / "best" / f"{leader}-seed-2.toml").is_file()
 
 
 def test_claims_study_quick(tmp_path):

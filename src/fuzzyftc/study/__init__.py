@@ -23,7 +23,7 @@ if TYPE_CHECKING:  # the same names for static readers (type checkers, the API r
     from .report import write_study
     from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
     from .spec import StudySection, read_study_file
-    from .stats import bootstrap_mean, paired_ratio, ranking, verdict
+    from .stats import paired_comparison, ranking, stratified_bootstrap, verdict
 
 # imported on first use (fuzzyftc.lazy_imports): `fuzzyftc run` does not load what this package needs
 __getattr__ = lazy_entries(
@@ -37,8 +37,8 @@ __getattr__ = lazy_entries(
         "scenario_identity": "run",
         "StudySection": "spec",
         "read_study_file": "spec",
-        "bootstrap_mean": "stats",
-        "paired_ratio": "stats",
+        "paired_comparison": "stats",
+        "stratified_bootstrap": "stats",
         "ranking": "stats",
         "verdict": "stats",
     },
@@ -48,13 +48,13 @@ __all__ = [
     "StudyPlan",
     "StudyResult",
     "StudySection",
-    "bootstrap_mean",
-    "paired_ratio",
+    "paired_comparison",
     "plan_study",
     "ranking",
     "read_study_file",
     "run_study",
     "scenario_identity",
+    "stratified_bootstrap",
     "verdict",
     "write_study",
 ]

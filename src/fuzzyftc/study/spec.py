@@ -37,25 +37,55 @@ same number of simulated runs; each is then evaluated once on every test run.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from ..tuning.spec import Parameter, ScenarioSet, Table, TuneOptions, read_toml_file, validate
+from ..tuning.spec import Constraint, Parameter, ScenarioSet, Table, TuneOptions, read_toml_file, validate
+
+#: what a controller entry may set or tune: the controller and its design (fuzzy sets, filter);
+#: anything else (the plant, faults, seeds, the simulation) is the world every controller shares
+CONTROLLER_KEYS = ("controller", "fuzzy", "filter")
+#: a controller's name is a file name in the study's folder: an identifier, never a path
+NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_+-]*(\.[A-Za-z0-9_+-]+)*$")
+MAX_NAME = 64
+
+
+def is_controller_key(key: str) -> bool:
+    """Whether a dotted scenario key belongs to the controller (:data:`CONTROLLER_KEYS`)."""
+    return key.split(".", 1)[0] in CONTROLLER_KEYS
 
 
 class ControllerEntry(Table):
     """One ``[[study.controllers]]`` entry: a name, its overrides, its tuned parameters."""
 
-    name: str = Field(min_length=1, description="its name in tables and figures")
+    name: str = Field(min_length=1, description="its name in tables, figures and file names (an identifier)")
     set: dict[str, Any] = Field(
         default_factory=dict, description="overrides that make this controller (controller.kind and fixed values)"
     )
     parameters: list[Parameter] = Field(min_length=1, description="the parameters tuning may change")
 
+    @field_validator("name")
+    @classmethod
+    def _identifier(cls, name: str) -> str:
+        if len(name) > MAX_NAME or not NAME.fullmatch(name):
+            raise ValueError(
+                f"name = {name!r}: a controller's name names its files (best/NAME.toml): letters, digits, "
+                f"'_', '+', '-' and inner dots, at most {MAX_NAME} characters; no '/', '..' or control characters"
+            )
+        return name
+
     @model_validator(mode="after")
     def _distinct(self):
         keys = [p.key for p in self.parameters]
+        for key in [*keys, *self.set]:
+            if not is_controller_key(key):
+                raise ValueError(
+                    f"{self.name}: key {key!r} is not the controller's: a controller may set or tune keys under "
+                    f"{', '.join(k + '.' for k in CONTROLLER_KEYS)} only; the world (plant, faults, seeds, sim) "
+                    "is the study's, the same for every controller"
+                )
         for key in keys:
             if keys.count(key) > 1:
                 raise ValueError(f"{self.name}: parameter {key!r} is given twice")
@@ -64,7 +94,22 @@ class ControllerEntry(Table):
         return self
 
 
-class TestSet(ScenarioSet):
+class WorldSet(ScenarioSet):
+    """A training or test set: overrides of the world (plant, faults, noise, simulation), never
+    of the controller, which is each controller entry's."""
+
+    @model_validator(mode="after")
+    def _world_only(self):
+        for key in self.set:
+            if is_controller_key(key):
+                raise ValueError(
+                    f"{self.name}: key {key!r} belongs to the controllers; a training or test set changes the "
+                    "world (plant, faults, noise, sim, metrics), the same for every controller"
+                )
+        return self
+
+
+class TestSet(WorldSet):
     """One ``[[study.test]]`` entry: a scenario set with its family and fault magnitude."""
 
     family: str = Field("test", min_length=1, description="what it varies (bias, noise, ...): one figure panel each")
@@ -77,6 +122,8 @@ class Quick(Table):
     budget: int = Field(ge=1, description="the tuning budget of a quick run")
     seeds: int | None = Field(None, ge=1, description="keep the first N seeds of every set")
     test: int | None = Field(None, ge=1, description="keep the first N test sets")
+    tuning_seeds: int | None = Field(None, ge=1, le=100, description="tuning seeds of a quick run")
+    pareto_points: int | None = Field(None, ge=0, le=100, description="test-set Pareto candidates of a quick run")
 
 
 class StudySection(TuneOptions):
@@ -86,9 +133,22 @@ class StudySection(TuneOptions):
     description: str = Field("", description="one line about it")
     base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the study file)")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides shared by every run")
-    budget: int = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller")
+    budget: int = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller and tuning seed")
+    tuning_seeds: int = Field(
+        3, ge=1, le=100, description="each controller is tuned once per sampler seed seed, seed + 1, ... (the spread)"
+    )
+    settling_time: float | None = Field(
+        None, gt=0, description="end of the transient window [s] of every run (metrics.settling_time)"
+    )
+    limits: list[Constraint] | None = Field(
+        None,
+        description="what a deployable controller meets on the test runs (default: the tuning constraints)",
+    )
+    pareto_points: int = Field(
+        6, ge=0, le=100, description="feasible Pareto-front trials per controller also run on the test set"
+    )
     controllers: list[ControllerEntry] = Field(min_length=1, description="the controllers compared")
-    train: list[ScenarioSet] = Field(min_length=1, description="the training scenario sets")
+    train: list[WorldSet] = Field(min_length=1, description="the training scenario sets")
     test: list[TestSet] = Field(min_length=1, description="the held-out test scenario sets")
     trajectory: str | None = Field(
         None, description="the test set whose first seed's trajectories the report draws (default: the middle one)"
@@ -97,6 +157,8 @@ class StudySection(TuneOptions):
 
     @model_validator(mode="after")
     def _names(self):
+        if self.seed + self.tuning_seeds - 1 > 2**32 - 1:
+            raise ValueError(f"seed = {self.seed} with tuning_seeds = {self.tuning_seeds}: the seeds pass 2^32 - 1")
         for what, items in (("controllers", self.controllers), ("train", self.train), ("test", self.test)):
             names = [c.name for c in items]
             if len(set(names)) != len(names):
@@ -117,9 +179,22 @@ class StudySection(TuneOptions):
         ]
         test = cut(self.test)[: self.quick.test] if self.quick.test else cut(self.test)
         trajectory = self.trajectory if self.trajectory in [t.name for t in test] else None
-        return self.model_copy(
-            update={"budget": self.quick.budget, "train": cut(self.train), "test": test, "trajectory": trajectory}
-        )
+        update = {"budget": self.quick.budget, "train": cut(self.train), "test": test, "trajectory": trajectory}
+        if self.quick.tuning_seeds is not None:
+            update["tuning_seeds"] = self.quick.tuning_seeds
+        if self.quick.pareto_points is not None:
+            update["pareto_points"] = self.quick.pareto_points
+        return self.model_copy(update=update)
+
+    @property
+    def sampler_seeds(self) -> list[int]:
+        """The tuning (sampler) seeds: ``seed``, ``seed + 1``, ... (``tuning_seeds`` of them)."""
+        return [self.seed + j for j in range(self.tuning_seeds)]
+
+    @property
+    def deployment_limits(self) -> list[Constraint]:
+        """What a deployable controller meets on the test runs: ``limits``, or the constraints."""
+        return list(self.constraints if self.limits is None else self.limits)
 
 
 class StudyFile(Table):

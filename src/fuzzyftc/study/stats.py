@@ -1,10 +1,22 @@
-"""The study's tables and its verdict: per-run metrics, bootstrap confidence intervals, the ranking,
-paired comparisons with the leader, and the sentences the report states, all computed from the
-test rows (nothing in the verdict is written by hand).
+"""The study's tables and its verdict, computed from the test rows (nothing in the verdict is
+written by hand): per-run metrics, intervals that respect the design, paired comparisons, the
+rankings per tuning seed, winners per group of test sets, deployability under the stated limits.
 
-A metric without an output prefix (``rmse``) is the worst output's (or input's) value of a run;
-a run that did not complete (diverged, raised) counts as a failure and is left out of the means;
-a value that is not finite (a ``recovery_time`` that never came) is left out and counted.
+The design: every controller, once tuned per sampler seed, runs every test set with the same run
+seeds. Runs of one set share its fault and differ only in their seeds, so the sets are strata:
+
+- a mean's interval is a bootstrap that resamples the runs *within* each test set
+  (:func:`stratified_bootstrap`), the overall mean being the mean over all runs;
+- two controllers are compared on the same runs (paired by set and seed,
+  :func:`paired_comparison`): the ratio of their means with a paired bootstrap within sets, and
+  the Wilcoxon signed-rank test of the differences (scipy.stats.wilcoxon);
+- a controller *wins* a group of sets when its paired interval against every other controller
+  lies on its side of 1; otherwise the group has *no winner* (the intervals overlap);
+- a statement holds for the study only if it holds for every tuning seed.
+
+A metric without an output prefix (``rmse_after_fault``) is the worst output's (or input's) value
+of a run; a run that did not complete (diverged, raised) counts as a failure and is left out of
+the means; a value that is not finite (a ``recovery_time`` that never came) is left out and counted.
 """
 
 from __future__ import annotations
@@ -14,17 +26,21 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..tuning.problem import metric_columns
+from ..tuning.problem import metric_columns, run_values
+from ..tuning.spec import statistic
 
-#: the metrics the report compares: (metric, label with unit)
+#: the metrics the report compares: (metric, label with its window and signal, unit)
 REPORT_METRICS = (
-    ("rmse", "tracking RMSE [rad]"),
+    ("rmse_after_fault", "RMSE after the fault [rad]"),
+    ("rmse_transient", "RMSE over the transient [rad]"),
+    ("rmse", "RMSE, whole run [rad]"),
     ("peak_after_fault", "peak |e| after the fault [rad]"),
     ("recovery_time", "recovery time [s]"),
-    ("u_peak", "peak commanded |u| [N·m]"),
-    ("chattering", "chattering [N·m/s]"),
-    ("energy", "control energy [N²·m²·s]"),
+    ("chattering_applied", "chattering of the applied torque [N·m/s]"),
     ("saturated_time", "time at the actuator limit [s]"),
+    ("u_peak", "peak commanded |u| [N·m]"),
+    ("chattering", "chattering of the command [N·m/s]"),
+    ("energy", "delivered energy [N²·m²·s]"),
 )
 CONFIDENCE = 0.95
 RESAMPLES = 2000
@@ -42,44 +58,96 @@ def per_run(rows: pd.DataFrame, metric: str) -> pd.Series:
 
 
 def present_metrics(rows: pd.DataFrame) -> list[tuple[str, str]]:
+    """The :data:`REPORT_METRICS` these rows have."""
     return [(m, label) for m, label in REPORT_METRICS if metric_columns(m, rows.columns)]
 
 
-def bootstrap_mean(values, seed: int) -> tuple[float, float, float]:
-    """``(mean, low, high)``: the mean of the finite ``values`` and its 95 % percentile bootstrap
-    interval (``scipy.stats.bootstrap``, 2000 resamples); NaNs when there is no value."""
-    from scipy.stats import bootstrap
+def metric_label(metric: str) -> str:
+    """A metric's label for tables and sentences (its name where it has none)."""
+    return dict(REPORT_METRICS).get(metric, metric)
 
+
+def _percentile_interval(replicates: np.ndarray) -> tuple[float, float]:
+    alpha = (1.0 - CONFIDENCE) / 2.0
+    return float(np.quantile(replicates, alpha)), float(np.quantile(replicates, 1.0 - alpha))
+
+
+def stratified_bootstrap(values, strata, seed: int, resamples: int = RESAMPLES) -> tuple[float, float, float]:
+    """``(mean, low, high)``: the mean of the finite ``values`` and its 95 % percentile interval by a
+    bootstrap that resamples, with replacement, the values *within* each stratum (``strata``: a
+    label per value, the test set), so that every resample keeps each set's share of the runs;
+    NaNs when no value is finite.
+
+    Each replicate is ``sum_s sum_{j in resample_s} v_j / N``: the mean over all ``N`` values with
+    every stratum ``s`` redrawn at its own size ``n_s``.
+    """
     x = np.asarray(values, float)
-    x = x[np.isfinite(x)]
+    labels = np.asarray(strata)
+    keep = np.isfinite(x)
+    x, labels = x[keep], labels[keep]
     if x.size == 0:
         return math.nan, math.nan, math.nan
     mean = float(x.mean())
     if x.size < 2 or np.ptp(x) == 0:
         return mean, mean, mean
-    ci = bootstrap(
-        (x,),
-        np.mean,
-        n_resamples=RESAMPLES,
-        confidence_level=CONFIDENCE,
-        method="percentile",
-        random_state=np.random.default_rng(seed),
-    ).confidence_interval
-    return mean, float(ci.low), float(ci.high)
+    rng = np.random.default_rng(seed)
+    totals = np.zeros(resamples)
+    for label in pd.unique(labels):
+        group = x[labels == label]
+        picks = rng.integers(0, group.size, size=(resamples, group.size))
+        totals += group[picks].sum(axis=1)
+    low, high = _percentile_interval(totals / x.size)
+    return mean, low, high
+
+
+def paired_comparison(rows: pd.DataFrame, metric: str, leader: str, other: str, seed: int) -> dict:
+    """``other`` against ``leader`` on the runs both completed (paired by test set and run seed):
+    ``ratio = mean(other) / mean(leader)`` with its 95 % interval by a paired bootstrap within the
+    test sets, ``wilcoxon_p`` (the two-sided signed-rank test of the differences; NaN with fewer
+    than 2 pairs or no difference), ``pairs``, and ``other_better`` (pairs where ``other`` is lower)."""
+    from scipy.stats import wilcoxon
+
+    def keyed(name):
+        group = rows[rows["controller"] == name]
+        return pd.Series(per_run(group, metric).to_numpy(), index=pd.MultiIndex.from_frame(group[["set", "seed"]]))
+
+    both = pd.concat([keyed(leader), keyed(other)], axis=1, keys=["leader", "other"]).dropna()
+    out = {"pairs": len(both), "ratio": math.nan, "low": math.nan, "high": math.nan, "wilcoxon_p": math.nan}
+    out["other_better"] = int((both["other"] < both["leader"]).sum())
+    if both.empty or both["leader"].mean() == 0:
+        return out
+    a, b = both["leader"].to_numpy(), both["other"].to_numpy()
+    out["ratio"] = float(b.mean() / a.mean())
+    if len(both) < 2:
+        out["low"] = out["high"] = out["ratio"]
+        return out
+    rng = np.random.default_rng(seed)
+    sets = both.index.get_level_values("set").to_numpy()
+    sum_a, sum_b = np.zeros(RESAMPLES), np.zeros(RESAMPLES)
+    for label in pd.unique(sets):
+        members = np.flatnonzero(sets == label)
+        picks = members[rng.integers(0, members.size, size=(RESAMPLES, members.size))]
+        sum_a += a[picks].sum(axis=1)
+        sum_b += b[picks].sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["low"], out["high"] = _percentile_interval(sum_b / sum_a)
+    if np.any(a != b):
+        out["wilcoxon_p"] = float(wilcoxon(b, a).pvalue)
+    return out
 
 
 def ranking(rows: pd.DataFrame, primary: str, seed: int) -> pd.DataFrame:
     """One row per controller, best first: fewest failed test runs, then the lowest mean ``primary``
     over the completed ones. Columns: ``rank``, ``controller``, ``runs``, ``failed``, and per metric
-    ``m`` the mean ``m`` with ``m_low``, ``m_high`` (its 95 % bootstrap interval) and ``m_missing``
-    (completed runs where it is not finite)."""
+    ``m`` the mean ``m`` with ``m_low``, ``m_high`` (its 95 % interval, resampled within the test
+    sets) and ``m_missing`` (completed runs where it is not finite)."""
     table = []
     for name, group in rows.groupby("controller", sort=False):
         row = {"controller": name, "runs": len(group), "failed": int((group["outcome"] != "completed").sum())}
         completed = group["outcome"] == "completed"
         for metric, _ in present_metrics(rows):
             values = per_run(group, metric)
-            row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = bootstrap_mean(values, seed)
+            row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = stratified_bootstrap(values, group["set"], seed)
             row[f"{metric}_missing"] = int((completed & values.isna()).sum())
         table.append(row)
     frame = pd.DataFrame(table).sort_values(["failed", primary], kind="stable").reset_index(drop=True)
@@ -87,121 +155,233 @@ def ranking(rows: pd.DataFrame, primary: str, seed: int) -> pd.DataFrame:
     return frame
 
 
-def paired_ratio(rows: pd.DataFrame, metric: str, leader: str, other: str, seed: int) -> dict:
-    """``mean(other) / mean(leader)`` of ``metric`` over the test runs both completed (paired by
-    set and seed), with its 95 % bootstrap interval over the pairs."""
-    from scipy.stats import bootstrap
-
-    def keyed(name):
-        group = rows[rows["controller"] == name]
-        return pd.Series(per_run(group, metric).to_numpy(), index=pd.MultiIndex.from_frame(group[["set", "seed"]]))
-
-    both = pd.concat([keyed(leader), keyed(other)], axis=1, keys=["leader", "other"]).dropna()
-    if both.empty or both["leader"].mean() == 0:
-        return {"pairs": len(both), "ratio": math.nan, "low": math.nan, "high": math.nan}
-    ratio = float(both["other"].mean() / both["leader"].mean())
-    if len(both) < 2:
-        return {"pairs": 1, "ratio": ratio, "low": ratio, "high": ratio}
-    statistic = lambda a, b, axis=-1: np.mean(b, axis=axis) / np.mean(a, axis=axis)
-    ci = bootstrap(
-        (both["leader"].to_numpy(), both["other"].to_numpy()),
-        statistic,
-        paired=True,
-        n_resamples=RESAMPLES,
-        confidence_level=CONFIDENCE,
-        method="percentile",
-        vectorized=True,
-        random_state=np.random.default_rng(seed),
-    ).confidence_interval
-    return {"pairs": len(both), "ratio": ratio, "low": float(ci.low), "high": float(ci.high)}
+def rankings(rows: pd.DataFrame, primary: str, seed: int) -> list[dict]:
+    """The ranking of every tuning seed and choice (``constrained``, ``unconstrained``), in that
+    order: ``{tuning_seed, choice, table}``."""
+    out = []
+    for choice in ("constrained", "unconstrained"):
+        for tuning_seed in sorted(rows["tuning_seed"].unique()):
+            chosen = rows[(rows["choice"] == choice) & (rows["tuning_seed"] == tuning_seed)]
+            if len(chosen):
+                out.append({"tuning_seed": int(tuning_seed), "choice": choice, "table": ranking(chosen, primary, seed)})
+    return out
 
 
-def per_set(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
-    """Mean ``metric`` and failed runs per controller and test set (columns ``controller``, ``set``,
-    ``family``, ``magnitude``, ``mean``, ``failed``, ``runs``)."""
-    frame = rows[["controller", "set", "family", "magnitude"]].copy()
+def per_set(rows: pd.DataFrame, metric: str, seed: int = 0) -> pd.DataFrame:
+    """Mean ``metric``, its 95 % bootstrap interval over the set's runs, and failed runs per
+    controller and test set (columns ``controller``, ``set``, ``family``, ``magnitude``, ``group``
+    where present, ``mean``, ``low``, ``high``, ``failed``, ``runs``)."""
+    keys = [k for k in ("controller", "set", "family", "magnitude", "group") if k in rows]
+    frame = rows[keys].copy()
     frame["value"] = per_run(rows, metric)
     frame["failed"] = (rows["outcome"] != "completed").astype(int)
-    return (
-        frame.groupby(["controller", "set", "family", "magnitude"], sort=False, dropna=False)
-        .agg(mean=("value", "mean"), failed=("failed", "sum"), runs=("failed", "size"))
-        .reset_index()
-    )
+    out = []
+    for key, group in frame.groupby(keys, sort=False, dropna=False):
+        mean, low, high = stratified_bootstrap(group["value"], np.zeros(len(group)), seed)
+        out.append(
+            {
+                **dict(zip(keys, key)),
+                "mean": mean,
+                "low": low,
+                "high": high,
+                "failed": int(group["failed"].sum()),
+                "runs": len(group),
+            }
+        )
+    return pd.DataFrame(out)
+
+
+def winner(rows: pd.DataFrame, metric: str, seed: int) -> dict:
+    """The winner of ``rows`` (one tuning seed and choice, any set of test sets): the controller
+    with the lowest mean ``metric`` among those with the fewest failures, if its paired interval
+    against every other controller lies above 1 (each other is worse); else ``None`` with the
+    controllers it cannot be told from (``tied``)."""
+    table = ranking(rows, metric, seed)
+    leader = table.iloc[0]["controller"]
+    tied = []
+    for _, row in table.iloc[1:].iterrows():
+        if int(row["failed"]) > int(table.iloc[0]["failed"]):
+            continue  # more failures: it loses whatever its mean
+        pair = paired_comparison(rows, metric, leader, row["controller"], seed)
+        if not pair["low"] > 1.0:
+            tied.append(row["controller"])
+    return {"leader": leader, "winner": None if tied else leader, "tied": tied}
+
+
+def groups_of(rows: pd.DataFrame) -> list[tuple[str, pd.Series]]:
+    """The groups of test sets the verdict names a winner for: every set, interpolation,
+    extrapolation, then each family: ``(label, mask of the rows)``."""
+    out = [("all test sets", pd.Series(True, index=rows.index))]
+    for group in ("interpolation", "extrapolation"):
+        mask = rows["group"] == group
+        if mask.any():
+            out.append((group, mask))
+    for family in dict.fromkeys(rows["family"]):
+        out.append((f"family: {family}", rows["family"] == family))
+    return out
+
+
+def group_winners(rows: pd.DataFrame, metric: str, seed: int) -> list[dict]:
+    """Per group of :func:`groups_of` and tuning seed (constrained choice): its :func:`winner`; and
+    ``verdict``: the winner if the same controller wins with every tuning seed, else ``None``."""
+    constrained = rows[rows["choice"] == "constrained"]
+    out = []
+    for label, mask in groups_of(constrained):
+        per_seed = {}
+        for tuning_seed in sorted(constrained["tuning_seed"].unique()):
+            chosen = constrained[mask & (constrained["tuning_seed"] == tuning_seed)]
+            per_seed[int(tuning_seed)] = winner(chosen, metric, seed)
+        winners = {w["winner"] for w in per_seed.values()}
+        out.append({"group": label, "per_seed": per_seed, "verdict": winners.pop() if len(winners) == 1 else None})
+    return out
+
+
+def deployability(rows: pd.DataFrame, limits, failure: float) -> pd.DataFrame:
+    """Per controller and tuning seed (constrained choice): each limit's value on the test runs
+    (its statistic over the runs of its metric, combined over inputs by its ``across``; a failed
+    run counts ``failure``), whether it holds, and ``deployable`` (every limit holds)."""
+    constrained = rows[rows["choice"] == "constrained"]
+    out = []
+    for (name, tuning_seed), group in constrained.groupby(["controller", "tuning_seed"], sort=False):
+        row = {"controller": name, "tuning_seed": int(tuning_seed)}
+        holds = []
+        for limit in limits:
+            value = statistic(run_values(group.reset_index(drop=True), limit, failure), limit.statistic)
+            row[limit.label] = value
+            holds.append(value <= limit.max)
+        row["deployable"] = all(holds)
+        out.append(row)
+    return pd.DataFrame(out)
 
 
 def _number(value: float) -> str:
     return "n/a" if value is None or not np.isfinite(value) else f"{value:.3g}"
 
 
-def verdict(rows: pd.DataFrame, table: pd.DataFrame, primary: str, seed: int) -> list[str]:
-    """The report's plain-words verdict: who ranks first and by how much, who wins each metric, and
-    where each controller fails; every number in it comes from the tables."""
-    labels = dict(REPORT_METRICS)
+def _seeds(seeds) -> str:
+    seeds = sorted(seeds)
+    return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
+
+
+def verdict(
+    rows: pd.DataFrame,
+    primary: str,
+    seed: int,
+    limits,
+    failure: float,
+    transient: str | None = "rmse_transient",
+) -> list[str]:
+    """The report's plain-words verdict, every number from the tables: who leads on ``primary``
+    with each tuning seed and what holds across the seeds, the winner of each group of test sets
+    (or none), the paired comparisons with the leader, deployability under ``limits``, each
+    controller's best and worst test sets, failures, and what the limits and the transient change."""
     sentences = []
-    leader = table.iloc[0]["controller"]
-    lead = table.iloc[0]
-    sentences.append(
-        f"{leader} ranks first: {int(lead['failed'])} of {int(lead['runs'])} test runs failed, mean "
-        f"{labels.get(primary, primary)} {_number(lead[primary])} (95 % CI {_number(lead[primary + '_low'])} to "
-        f"{_number(lead[primary + '_high'])})."
-    )
-    for _, row in table.iloc[1:].iterrows():
-        pair = paired_ratio(rows, primary, leader, row["controller"], seed)
-        if not np.isfinite(pair["ratio"]):
-            sentences.append(
-                f"{row['controller']}: no test run completed by both it and {leader}, "
-                f"{int(row['failed'])} of {int(row['runs'])} failed."
+    label = metric_label(primary)
+    constrained = rows[rows["choice"] == "constrained"]
+    seeds = sorted(int(s) for s in constrained["tuning_seed"].unique())
+    tables = {s: ranking(constrained[constrained["tuning_seed"] == s], primary, seed) for s in seeds}
+    leaders = {s: t.iloc[0]["controller"] for s, t in tables.items()}
+    if len(set(leaders.values())) == 1:
+        leader = leaders[seeds[0]]
+        means = ", ".join(_number(tables[s].iloc[0][primary]) for s in seeds)
+        sentences.append(
+            f"With the limits of tuning, {leader} has the lowest mean {label} with every tuning seed "
+            f"({_seeds(seeds)}: {means})."
+        )
+    else:
+        by: dict[str, list[int]] = {}
+        for s, name in leaders.items():
+            by.setdefault(name, []).append(s)
+        listed = "; ".join(f"{name} with {_seeds(s)}" for name, s in by.items())
+        sentences.append(f"No controller leads on {label} with every tuning seed: {listed}.")
+        leader = max(by, key=lambda n: len(by[n]))
+    # pairwise against the leader, what holds on every seed
+    for name in tables[seeds[0]]["controller"]:
+        if name == leader:
+            continue
+        pairs = {
+            s: paired_comparison(constrained[constrained["tuning_seed"] == s], primary, leader, name, seed)
+            for s in seeds
+        }
+        ratios = ", ".join(f"{_number(p['ratio'])} [{_number(p['low'])}, {_number(p['high'])}]" for p in pairs.values())
+        if all(p["low"] > 1 for p in pairs.values()):
+            how = f"worse than {leader} with every tuning seed"
+        elif all(p["high"] < 1 for p in pairs.values()):
+            how = f"better than {leader} on the runs both completed with every tuning seed"
+        else:
+            how = f"not distinguishable from {leader} on every tuning seed (an interval contains 1)"
+        p_values = ", ".join(_number(p["wilcoxon_p"]) for p in pairs.values())
+        sentences.append(
+            f"{name}: mean {primary} {ratios} times {leader}'s (ratio [paired 95 % interval] per tuning seed; "
+            f"Wilcoxon p {p_values}): {how}."
+        )
+    for entry in group_winners(rows, primary, seed):
+        if entry["verdict"]:
+            sentences.append(f"Winner on {entry['group']}: {entry['verdict']}, with every tuning seed.")
+        else:
+            per_seed = "; ".join(
+                f"seed {s}: " + (w["winner"] or f"no winner ({', '.join([w['leader'], *w['tied']])} overlap)")
+                for s, w in entry["per_seed"].items()
             )
-            continue
-        if pair["low"] > 1:
-            how = "worse, a difference the 95 % interval does not cross 1"
-        elif pair["high"] < 1:
-            how = f"better on the runs both completed (it ranks below {leader} by failed runs)"
-        else:
-            how = "not distinguishable from it: the 95 % interval contains 1"
-        sentences.append(
-            f"{row['controller']} (rank {int(row['rank'])}, {int(row['failed'])} failed): its mean {primary} is "
-            f"{pair['ratio']:.2f} times {leader}'s over the {pair['pairs']} runs both completed "
-            f"(95 % CI {pair['low']:.2f} to {pair['high']:.2f}): {how}."
-        )
-    for metric, label in present_metrics(rows):
-        if metric == primary or table[metric].isna().all():
-            continue
-        best = table.loc[table[metric].idxmin()]
-        others = table[table["controller"] != best["controller"]][metric].dropna()
-        runner_up = table.loc[others.idxmin(), "controller"] if len(others) else None
-        if runner_up is None:
-            margin = ""
-        elif _number(others.min()) == _number(best[metric]):
-            margin = f", tied at three digits with {runner_up}"
-        else:
-            margin = f", next best {runner_up} {_number(others.min())}"
-        sentences.append(
-            f"Lowest {label}: {best['controller']}, {_number(best[metric])} "
-            f"(95 % CI {_number(best[metric + '_low'])} to {_number(best[metric + '_high'])}){margin}."
-        )
-    sets = per_set(rows, primary)
+            sentences.append(f"No winner on {entry['group']} across the tuning seeds ({per_seed}).")
+    if limits:
+        table = deployability(rows, limits, failure)
+        stated = "; ".join(f"{c.label}" for c in limits)
+        for name, group in table.groupby("controller", sort=False):
+            ok = group[group["deployable"]]["tuning_seed"].tolist()
+            if len(ok) == len(group):
+                sentences.append(f"{name} is deployable under the limits ({stated}) with every tuning seed.")
+            else:
+                broken = []
+                for c in limits:
+                    worst = group[c.label].max()
+                    if worst > c.max:
+                        broken.append(f"{c.label}: up to {_number(worst)}")
+                where = f"with {_seeds(ok)} only" if ok else "with no tuning seed"
+                sentences.append(f"{name} is deployable {where}; beyond the limits: {'; '.join(broken)}.")
+    sets = per_set(constrained, primary, seed)  # every tuning seed's runs pooled
+    sets["relative"] = sets["mean"] / sets.groupby("set")["mean"].transform("min")
     for name, group in sets.groupby("controller", sort=False):
+        finite = group.dropna(subset=["relative"])
+        if len(finite) and (finite["relative"] == 1.0).all():
+            sentences.append(f"{name} has the lowest mean {primary} on every test set (tuning seeds pooled).")
+        elif len(finite):
+            best, worst = finite.loc[finite["relative"].idxmin()], finite.loc[finite["relative"].idxmax()]
+            near = "the lowest" if best["relative"] == 1.0 else f"{_number(best['relative'])} times the lowest"
+            sentences.append(
+                f"{name}'s best test set is {best['set']} (mean {primary} {_number(best['mean'])}, {near}), its "
+                f"worst {worst['set']} ({_number(worst['mean'])}, {_number(worst['relative'])} times the lowest)."
+            )
         failed = group[group["failed"] > 0]
         if len(failed):
             where = ", ".join(f"{r['set']} ({int(r['failed'])} of {int(r['runs'])})" for _, r in failed.iterrows())
             sentences.append(f"{name} fails (diverges or raises) on: {where}.")
-        finite = group.dropna(subset=["mean"])
-        if len(finite):
-            worst = finite.loc[finite["mean"].idxmax()]
-            sentences.append(
-                f"{name} is weakest on {worst['set']}: mean {primary} {_number(worst['mean'])}, "
-                f"against {_number(finite['mean'].min())} on its easiest test set."
-            )
-        missing = (
-            table.loc[table["controller"] == name, "recovery_time_missing"]
-            if "recovery_time_missing" in table
-            else pd.Series(dtype=float)
+    free = rows[rows["choice"] == "unconstrained"]
+    if len(free):
+        changed = []
+        for s in seeds:
+            a = list(tables[s]["controller"])
+            b = list(ranking(free[free["tuning_seed"] == s], primary, seed)["controller"])
+            if a != b:
+                changed.append(f"seed {s}: {' > '.join(b)} without them, {' > '.join(a)} with them")
+        sentences.append(
+            "Without the limits (the best trials of the same searches, limits ignored) the order is the same "
+            "with every tuning seed."
+            if not changed
+            else "The limits change the order: " + "; ".join(changed) + "."
         )
-        if len(missing) and int(missing.iloc[0]) > 0:
-            sentences.append(
-                f"{name} never returned into the recovery band in {int(missing.iloc[0])} completed test runs."
+    if transient and metric_columns(transient, rows.columns):
+        order = list(ranking(constrained[constrained["tuning_seed"] == seeds[0]], transient, seed)["controller"])
+        after = list(tables[seeds[0]]["controller"])
+        sentences.append(
+            f"Over the transient (the swing-in from the initial state, before any fault), tuning seed {seeds[0]}: "
+            f"{' > '.join(order)}"
+            + (
+                " — the same order as after the fault."
+                if order == after
+                else f"; after the fault: {' > '.join(after)}."
             )
+        )
     return sentences
 
 
@@ -222,28 +402,17 @@ def at_bounds(parameters, params: dict, margin: float = 0.02) -> list[str]:
 
 
 def edge_sentences(problems: dict, best: dict) -> list[str]:
-    """A sentence per controller whose tuned parameters sit at the edge of their ranges."""
+    """A sentence per controller and tuning seed whose tuned parameters sit at the edge of their
+    ranges (``best``: controller -> tuning seed -> parameters)."""
     out = []
     for name, problem in problems.items():
-        edge = at_bounds(problem.parameters, best[name])
-        if edge:
-            out.append(
-                f"{name}'s tuned values at the edge of their ranges: {'; '.join(edge)}; its ranking holds "
-                "for these ranges, wider ones might move it."
-            )
+        for tuning_seed, params in best[name].items():
+            edge = at_bounds(problem.parameters, params)
+            if edge:
+                out.append(
+                    f"{name} (tuning seed {tuning_seed}): tuned values at the edge of their ranges: {'; '.join(edge)}."
+                )
     return out
-
-
-def saturation_sentences(table: pd.DataFrame, horizon: float) -> list[str]:
-    """A sentence per controller that spends more than a tenth of the run at the actuator limit."""
-    if "saturated_time" not in table:
-        return []
-    return [
-        f"{r['controller']} spends {r['saturated_time']:.3g} s of the {horizon:g} s runs at the actuator limit "
-        f"(mean; peak commanded |u| {_number(r.get('u_peak', math.nan))} N·m): it works saturated."
-        for _, r in table.iterrows()
-        if np.isfinite(r["saturated_time"]) and r["saturated_time"] > 0.1 * horizon
-    ]
 
 
 def pareto_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ Each file is written whole or not at all (:func:`fuzzyftc.campaigns.storage.writ
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..campaigns.storage import write_atomic
@@ -37,7 +38,7 @@ def read_base(source: str, folder: Path, label: str) -> tuple[str, dict]:
         raise TuningError(f"{label}: base = {source!r}: {exc}") from None
 
 
-def expand_sets(base: dict, sets: list[ScenarioSet], label: str) -> list[dict]:
+def expand_sets(base: dict, sets: Sequence[ScenarioSet], label: str) -> list[dict]:
     """The runs of ``sets``: each set's overrides on ``base``, once per seed, named ``set-seed-N``."""
     if not sets:
         raw = copy.deepcopy(base)

@@ -42,19 +42,15 @@ def optuna_distributions(parameters: list[Parameter]) -> dict:
     return out
 
 
-def make_sampler(name: str, seed: int, population: int | None, constraints_func=None):
-    """The Optuna sampler of ``name`` (for ``pso``: a random sampler that every trial bypasses);
-    ``constraints_func(trial) -> violations`` is given to the samplers that take constraints
-    natively (TPE, NSGA-II)."""
+def make_sampler(name: str, seed: int, population: int | None):
+    """The Optuna sampler of ``name`` (for ``pso``: a random sampler that every trial bypasses)."""
     import optuna
     from optuna.exceptions import ExperimentalWarning
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ExperimentalWarning)
         if name == "tpe":
-            return optuna.samplers.TPESampler(
-                seed=seed, multivariate=True, constant_liar=True, constraints_func=constraints_func
-            )
+            return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
         if name == "cmaes":
             return optuna.samplers.CmaEsSampler(
                 seed=seed,
@@ -63,9 +59,7 @@ def make_sampler(name: str, seed: int, population: int | None, constraints_func=
                 independent_sampler=optuna.samplers.RandomSampler(seed=seed),
             )
         if name == "nsga2":
-            return optuna.samplers.NSGAIISampler(
-                seed=seed, population_size=population or 50, constraints_func=constraints_func
-            )
+            return optuna.samplers.NSGAIISampler(seed=seed, population_size=population or 50)
         return optuna.samplers.RandomSampler(seed=seed)
 
 

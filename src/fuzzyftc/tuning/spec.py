@@ -219,7 +219,7 @@ class Constraint(Objective):
     weighted sum of metrics) over its ``window`` must stay at or below ``max``.
 
     A candidate that violates a constraint is never chosen while a feasible one exists. TPE and
-    NSGA-II take the constraints natively (Optuna's ``constraints_func``: the violation
+    NSGA-II take the constraints natively (Optuna's ``Trial.set_constraint``: the violation
     ``value - max`` of each, feasible when none is positive); CMA-ES and the particle swarm see a
     penalised objective (:func:`fuzzyftc.tuning.problem.penalised`); random sampling ignores
     them and only the choice of the best respects them.
