@@ -104,7 +104,7 @@ def test_a_constraint_excludes_the_unconstrained_optimum(evaluator, tmp_path, sa
     while the best trial ignoring the constraint is the LQR's, beyond the bound."""
     from fuzzyftc.tuning.tuner import feasible_trials, objective_values, trial_scores
 
-    path = lqr_file(tmp_path, (f'sampler = "cmaes"', f'sampler = "{sampler}"'), ("trials = 96", f"trials = {trials}"))
+    path = lqr_file(tmp_path, ('sampler = "cmaes"', f'sampler = "{sampler}"'), ("trials = 96", f"trials = {trials}"))
     path.write_text(path.read_text() + f"\n[[tune.constraints]]\nmetric = \"u1.u_peak\"\nmax = {U_BOUND}\n")
     problem, spec = load_problem(path)
     study = run_tuning(problem, f"sqlite:///{tmp_path / 'constrained.db'}", evaluator, spec.trials)
