@@ -20,6 +20,16 @@ def _colours(names) -> dict:
     return {name: cycle[j % len(cycle)] for j, name in enumerate(names)}
 
 
+def _log_if_spread(ax, axes: str = "xy") -> None:
+    """A logarithmic axis where the plotted positive values span more than a factor of 30."""
+    for axis in axes:
+        data = [np.asarray(getattr(line, f"get_{axis}data")(), float) for line in ax.lines]
+        values = np.concatenate(data) if data else np.array([])
+        values = values[np.isfinite(values) & (values > 0)]
+        if values.size and values.max() > 30 * values.min():
+            getattr(ax, f"set_{axis}scale")("log")
+
+
 def plot_sets(rows, metric: str, label: str, seed: int, path) -> None:
     """Each controller's mean ``metric`` per test set with its 95 % interval over the set's runs
     (every tuning seed's runs pooled), the sets grouped into interpolation and extrapolation."""
@@ -111,11 +121,7 @@ def plot_front(rows, front_rows, metric: str, chattering: str, limit: float | No
         ax.plot(xs[front], ys[front], "-", color=colours[name], lw=1.2, label=f"{name} ({front.size} on the front)")
     if limit is not None:
         ax.axvline(limit, color="k", ls="--", lw=0.8)
-    finite = np.concatenate([ax.lines[j].get_xdata() for j in range(len(ax.lines))]) if ax.lines else np.array([])
-    finite = np.asarray(finite, float)
-    finite = finite[np.isfinite(finite) & (finite > 0)]
-    if finite.size and finite.max() > 30 * finite.min():
-        ax.set_xscale("log")
+    _log_if_spread(ax)
     ax.set_xlabel(f"mean {chattering} over the test runs")
     ax.set_ylabel(f"mean {metric} over the test runs")
     ax.set_title("test set: filled the constrained choice, hollow unconstrained, dots the training front", fontsize=8)
@@ -153,6 +159,7 @@ def plot_seed_spread(rows, metric: str, label: str, seed: int, path) -> None:
                     color=colours[name],
                     mfc=colours[name] if fill else "none",
                 )
+    _log_if_spread(ax, "y")
     ax.set_xticks(np.arange(len(names)), names, fontsize=8)
     ax.set_ylabel(label, fontsize=9)
     ax.set_title(

@@ -321,9 +321,9 @@ def render(summary: dict, rows, figures: Path) -> str:
     )
     limit_labels = [c["label"] for c in summary["limits"]]
     deploy_html = _table(
-        ["controller", "tuning seed", *limit_labels, "deployable"],
+        ["controller", "tuning seed", "failed test runs", *limit_labels, "deployable"],
         [
-            (d["controller"], d["tuning_seed"], *[d[k] for k in limit_labels], d["deployable"])
+            (d["controller"], d["tuning_seed"], d["failed"], *[d[k] for k in limit_labels], d["deployable"])
             for d in summary["deployability"]
         ],
         numeric=tuple(limit_labels),

@@ -237,18 +237,20 @@ def group_winners(rows: pd.DataFrame, metric: str, seed: int) -> list[dict]:
 
 
 def deployability(rows: pd.DataFrame, limits, failure: float) -> pd.DataFrame:
-    """Per controller and tuning seed (constrained choice): each limit's value on the test runs
-    (its statistic over the runs of its metric, combined over inputs by its ``across``; a failed
-    run counts ``failure``), whether it holds, and ``deployable`` (every limit holds)."""
+    """Per controller and tuning seed (constrained choice): ``failed`` (test runs that diverged or
+    raised), each limit's value over the completed test runs (its statistic over the runs of its
+    metric, combined over inputs by its ``across``), and ``deployable``: no failed run and every
+    limit holds."""
     constrained = rows[rows["choice"] == "constrained"]
     out = []
     for (name, tuning_seed), group in constrained.groupby(["controller", "tuning_seed"], sort=False):
-        row = {"controller": name, "tuning_seed": int(tuning_seed)}
-        holds = []
+        completed = group[group["outcome"] == "completed"].reset_index(drop=True)
+        row = {"controller": name, "tuning_seed": int(tuning_seed), "failed": int(len(group) - len(completed))}
+        holds = [row["failed"] == 0]
         for limit in limits:
-            value = statistic(run_values(group.reset_index(drop=True), limit, failure), limit.statistic)
+            value = statistic(run_values(completed, limit, failure), limit.statistic) if len(completed) else math.nan
             row[limit.label] = value
-            holds.append(value <= limit.max)
+            holds.append(bool(value <= limit.max))
         row["deployable"] = all(holds)
         out.append(row)
     return pd.DataFrame(out)
@@ -332,13 +334,13 @@ def verdict(
             if len(ok) == len(group):
                 sentences.append(f"{name} is deployable under the limits ({stated}) with every tuning seed.")
             else:
-                broken = []
-                for c in limits:
-                    worst = group[c.label].max()
-                    if worst > c.max:
-                        broken.append(f"{c.label}: up to {_number(worst)}")
+                broken = [
+                    f"{c.label}: up to {_number(group[c.label].max())}" for c in limits if group[c.label].max() > c.max
+                ]
+                if group["failed"].sum():
+                    broken.insert(0, f"{int(group['failed'].sum())} test runs diverged or raised")
                 where = f"with {_seeds(ok)} only" if ok else "with no tuning seed"
-                sentences.append(f"{name} is deployable {where}; beyond the limits: {'; '.join(broken)}.")
+                sentences.append(f"{name} is deployable {where}; where it is not: {'; '.join(broken)}.")
     sets = per_set(constrained, primary, seed)  # every tuning seed's runs pooled
     sets["relative"] = sets["mean"] / sets.groupby("set")["mean"].transform("min")
     for name, group in sets.groupby("controller", sort=False):
