@@ -138,13 +138,20 @@ def tune(
             EXIT_FAILED,
         )
     from .files import trials_frame
-    from .tuner import select_trial
+    from .tuner import completed_trials, feasible_trials, objective_values, select_trial
 
     chosen = select_trial(study)
+    feasible = (
+        f"; {len(feasible_trials(study))} of {len(completed_trials(study))} completed trials meet the constraints"
+        if problem.options.constraints
+        else ""
+    )
     console.print(
-        f"{len(trials_frame(study))} trials ({trial_runs(study):,} simulated runs in the completed ones); "
+        f"{len(trials_frame(study))} trials ({trial_runs(study):,} simulated runs in the completed ones){feasible}; "
         f"chosen trial {chosen.number}: "
-        + ", ".join(f"{label} = {v:.6g}" for label, v in zip(problem.objective_labels, chosen.values)),
+        + ", ".join(
+            f"{label} = {v:.6g}" for label, v in zip(problem.objective_labels, objective_values(study, chosen))
+        ),
         highlight=False,
     )
     for key, value in chosen.params.items():

@@ -88,20 +88,29 @@ def load_problem(path: str | Path, modules: tuple[str, ...] = ()) -> tuple[Tunin
 
 
 def trials_frame(study):
-    """One row per trial: ``number``, ``state``, the objectives by label, ``params_<key>`` and the
-    recorded attributes (monitors, ``runs``, ``failed_runs``)."""
+    """One row per trial: ``number``, ``state``, the objectives by label (as scored; ``told`` the
+    values a penalised sampler saw, where they differ), ``params_<key>``, the recorded attributes
+    (monitors, constraints' values by label, ``runs``, ``failed_runs``) and, with constraints,
+    ``feasible``."""
     import pandas as pd
 
-    from .tuner import trial_scores
+    from .problem import VIOLATIONS, feasible
+    from .tuner import objective_values, trial_scores
 
     labels = study.user_attrs.get("objectives") or [f"value{j}" for j in range(len(study.directions))]
     rows = []
     for t in study.get_trials(deepcopy=False):
-        row = {"number": t.number, "state": t.state.name}
-        for label, value in zip(labels, t.values or [None] * len(labels)):
+        row: dict = {"number": t.number, "state": t.state.name}
+        scored = objective_values(study, t) if t.values else [None] * len(labels)
+        for label, value in zip(labels, scored):
             row[label] = value
+        if t.values and list(t.values) != scored:
+            row["told"] = list(t.values)
         row.update({f"params_{k}": v for k, v in t.params.items()})
-        row.update({k: v for k, v in trial_scores(t).items() if k not in row})
+        scores = trial_scores(t)
+        row.update({k: v for k, v in scores.items() if k not in row and k != VIOLATIONS})
+        if scores.get(VIOLATIONS):
+            row["feasible"] = feasible(scores)
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -109,13 +118,14 @@ def trials_frame(study):
 def write_outputs(problem: TuningProblem, study, out: Path) -> Path:
     """Write ``best.toml``, ``trials.csv`` and (several objectives) ``pareto.csv`` into ``out``;
     returns the path of ``best.toml``."""
-    from .tuner import pareto_trials, select_trial
+    from .tuner import objective_values, pareto_trials, select_trial
 
     chosen = select_trial(study)
     scenario = problem.candidate_scenario(chosen.params, name=f"{problem.name}-best")
+    values = objective_values(study, chosen)
     header = (
         f"# fuzzyftc tune: trial {chosen.number} of study {problem.name!r}; "
-        + ", ".join(f"{label} = {value:.6g}" for label, value in zip(problem.objective_labels, chosen.values))
+        + ", ".join(f"{label} = {value:.6g}" for label, value in zip(problem.objective_labels, values))
         + "\n"
     )
     write_atomic(out / "best.toml", (header + dump_scenario(scenario)).encode())
