@@ -389,15 +389,18 @@ def nan_aware(x, y):
     return min(x, y) + 10.0 * max(y, x)
 
 
-@pytest.mark.parametrize("function, types, inputs", [
-    (integer_arithmetic, ["int", "int"], [(a, b) for a in (-7, -1, 0, 5, 12) for b in (-3, 2, 5)]),
-    (float_arithmetic, ["float", "float"], [(x, y) for x in (-2.7, -0.5, 0.0, 0.3, 4.9) for y in (-1.5, 0.25, 2.0)]),
-    (loops_and_branches, ["float", "int"], [(x, n) for x in (-3.0, 0.5, 2.0, 40.0) for n in (0, 5, 9, 30)]),
-    (nan_aware, ["float", "float"], [(math.nan, 1.0), (1.0, math.nan), (2.0, 1.0), (1.0, 1.0), (-0.0, 0.0)]),
+# a divisor that may be zero is refused (the kernel would raise), so the divisors' signs are promised
+@pytest.mark.parametrize("function, types, inputs, bounds", [
+    (integer_arithmetic, ["int", "int"], [(a, b) for a in (-7, -1, 0, 5, 12) for b in (2, 5)], [None, (1, 5)]),
+    (integer_arithmetic, ["int", "int"], [(a, b) for a in (-7, -1, 0, 5, 12) for b in (-3, -1)], [None, (-3, -1)]),
+    (float_arithmetic, ["float", "float"], [(x, y) for x in (-2.7, -0.5, 0.0, 0.3, 4.9) for y in (-1.5, 0.25, 2.0)],
+     None),
+    (loops_and_branches, ["float", "int"], [(x, n) for x in (-3.0, 0.5, 2.0, 40.0) for n in (0, 5, 9, 30)], None),
+    (nan_aware, ["float", "float"], [(math.nan, 1.0), (1.0, math.nan), (2.0, 1.0), (1.0, 1.0), (-0.0, 0.0)], None),
 ])
-def test_translated_function_computes_what_python_computes(function, types, inputs, tmp_path):
+def test_translated_function_computes_what_python_computes(function, types, inputs, bounds, tmp_path):
     source = tmp_path / "f.c"
-    source.write_text(c_function(function, types, "translated"))
+    source.write_text(c_function(function, types, "translated", bounds=bounds))
     library = compile_c([source], tmp_path / "libf.so", [*STRICT, "-shared", "-fPIC"])
     f = ctypes.CDLL(str(library)).translated
     ctype = {"int": ctypes.c_long, "float": ctypes.c_double}

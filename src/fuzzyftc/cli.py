@@ -92,7 +92,7 @@ def run(
     sc = _load(scenario, set_)
     try:
         check_output_folder(out)
-        with console.status(f"simulating {sc.name} (the first run of a session compiles the kernel)"):
+        with console.status(escape(f"simulating {sc.name} (the first run of a session compiles the kernel)")):
             result = simulate_batch([sc], keep="metrics", workers=1)[0] if no_trajectory else simulate(sc)
             with atomic_folder(out) as staging:
                 write_run(result, staging, trajectory=not no_trajectory)
@@ -116,7 +116,7 @@ def _summary(result, out):
     from rich.table import Table
 
     m = result.metrics()
-    table = Table(title=f"{result.scenario.name}: metrics", title_justify="left")
+    table = Table(title=escape(f"{result.scenario.name}: metrics"), title_justify="left")
     table.add_column("output")
     for col in ("rmse", "rmse last 1/4", "peak after fault", "recovery [s]"):
         table.add_column(col, justify="right")
@@ -144,7 +144,7 @@ def _summary(result, out):
             f"{fmt(v['chattering'], '.1f')}/s, energy {fmt(v['energy'], '.4g')}{saturated}{finals}",
             highlight=False,
         )
-    console.print(f"written to {out}/", highlight=False)
+    console.print(f"written to {out}/", highlight=False, markup=False)
 
 
 @app.command()

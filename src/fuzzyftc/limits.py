@@ -16,6 +16,9 @@ MAX_RULES = 1_000_000  # fuzzy rules of one subsystem (the product of the sets p
 MAX_EXPRESSION_LENGTH = 10_000  # characters of one fault expression
 MAX_FAULTS = 1_000  # actuator and sensor faults of one scenario
 MAX_SEED = 2**63 - 1  # seeds fit a signed 64-bit column (campaign tables)
+# the state and parameters of a controller exported as C (RAM and flash of the target): 800 times
+# the paper's 625-rule DAFFTTC (20 KB), more than a microcontroller has
+MAX_EXPORT_BYTES = 16 * 1024**2
 DEFAULT_MEMORY_FRACTION = 0.5  # of the machine's memory, for one run's arrays
 
 

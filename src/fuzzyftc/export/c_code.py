@@ -25,13 +25,14 @@ import numpy as np
 
 from ..controllers.base import Controller
 from ..scenarios.model import Scenario
-from ..simulation.engine import compile_scenario
+from ..simulation.engine import check_memory, compile_scenario
 from .step import SampledStep, pack_step, sampled_step
 from .translate import (
     C_SCALAR,
     COUNTED,
     FLOAT,
     INT,
+    LONG_CHECK,
     RESERVED,
     ArrayType,
     Program,
@@ -41,9 +42,13 @@ from .translate import (
     array_dtype,
     emit_function,
     float_literal,
+    helper_order,
     helper_sources,
+    int_literal,
     literal,
     member_name,
+    needs_64_bit_long,
+    translate_settled,
 )
 
 COMPILE_FLAGS = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
@@ -120,6 +125,23 @@ def sampled_scenario(scenario):
     return validate_scenario(raw, scenario.name)
 
 
+def comment_text(text) -> str:
+    """``text`` as it may stand inside a C ``/* */`` comment, for every user string the files
+    quote (names, descriptions, configuration values, the comments of the data's fields).
+
+    Characters outside printable ASCII are written as Python escapes (``\\n``, ``\\xe9``), and a
+    space is put into ``*/``, ``/*`` and ``??`` (a trigraph), so that the text can neither end the
+    comment nor draw a warning under ``-Werror`` (``-Wcomment``, ``-Wtrigraphs``, a null character).
+    """
+    printable = "".join(ch if " " <= ch <= "~" else ch.encode("unicode_escape").decode("ascii") for ch in str(text))
+    return re.sub(r"\*(?=/)|/(?=\*)|\?(?=\?)", lambda match: match.group() + " ", printable)
+
+
+def quoted(text) -> str:
+    """``'text'`` for a comment (:func:`comment_text`)."""
+    return f"'{comment_text(text)}'"
+
+
 def check_prefix(prefix: str) -> str:
     if not (prefix.isidentifier() and prefix.isascii() and prefix not in RESERVED and not prefix.startswith("_")):
         raise ExportError(f"--prefix {prefix!r}: must be a C identifier (letters, digits, underscores), not a keyword")
@@ -127,7 +149,8 @@ def check_prefix(prefix: str) -> str:
 
 
 def translate_step(step: SampledStep, controller: Controller, prefix: str, count: bool = False):
-    """Translate the step twice (the first pass finds the fields it writes) -> ``(program, entry)``."""
+    """Translate the step until the fields it writes and the intervals of its integers settle
+    (the first pass finds them) -> ``(program, entry)``."""
     overrides = {"controller_output": controller.output, "controller_advance": controller.advance}
     n, q = int(np.sum(step.plant.orders)), int(step.orders.shape[0])
     args = [
@@ -136,19 +159,18 @@ def translate_step(step: SampledStep, controller: Controller, prefix: str, count
         Val("t", FLOAT, names=frozenset({"t"})),
         _array_argument(q),
     ]
-    mutable: set = set()
-    for _ in range(3):
-        program = Program(prefix, mutable, count=count, overrides=overrides)
+
+    def translate_once(mutable, param_bounds):
+        program = Program(prefix, mutable, count=count, overrides=overrides, param_bounds=param_bounds)
         program.root_value = step
         program.names |= {
             f"{prefix}_{name}"
             for name in ("step", "init", "params", "state", "default_params", "op_counts", "op_counts_t")
         }
         entry = program.specialize(sampled_step, "step", args, "the sampled step", entry_name=f"{prefix}_step")
-        if program.written == mutable:
-            return program, entry
-        mutable = set(program.written)
-    raise TranslationError("the fields written by the step do not settle")  # pragma: no cover
+        return program, entry
+
+    return translate_settled(translate_once)
 
 
 def _array_argument(size: int) -> Val:
@@ -171,10 +193,15 @@ def generate(scenario, prefix: str = "fz", count: bool = False) -> CController:
     Raises
     ------
     ExportError
-        If any function of the law uses a construct the translator cannot write as C.
+        If any function of the law uses a construct the translator cannot write as C, or the
+        step's state and parameters would exceed :data:`fuzzyftc.limits.MAX_EXPORT_BYTES`.
+    fuzzyftc.ScenarioError
+        If packing the controller's data would allocate more memory than allowed
+        (:func:`fuzzyftc.simulation.engine.check_memory`).
     """
     check_prefix(prefix)
     sampled = sampled_scenario(scenario)
+    check_memory(sampled, 0)
     compiled = compile_scenario(sampled)
     controller = compiled.controller
     step = pack_step(compiled)
@@ -190,6 +217,7 @@ def generate(scenario, prefix: str = "fz", count: bool = False) -> CController:
     except TranslationError as exc:
         raise ExportError(f"controller {controller.kind!r} cannot be exported to C: {exc}") from None
     params, state = _members(program)
+    _check_footprint(controller.kind, sampled, params, state)
     plant = compiled.plant
     header = _header(prefix, sampled, controller, plant, params, state, step, count)
     source = _source(prefix, sampled, program, entry, params, state, step, count)
@@ -207,6 +235,21 @@ def generate(scenario, prefix: str = "fz", count: bool = False) -> CController:
         filtered=step.filtered,
         functions=len(program.reachable(entry)),
     )
+
+
+def _check_footprint(kind: str, scenario, params: list, state: list) -> None:
+    """Refuse a step whose state and parameters exceed :data:`~fuzzyftc.limits.MAX_EXPORT_BYTES`."""
+    from ..limits import MAX_EXPORT_BYTES
+
+    state_bytes, params_bytes = sum(m.bytes() for m in state), sum(m.bytes() for m in params)
+    if state_bytes + params_bytes > MAX_EXPORT_BYTES:
+        mib = 1024**2
+        raise ExportError(
+            f"controller {kind!r} of {scenario.name!r} cannot be exported to C: its step would hold "
+            f"{(state_bytes + params_bytes) / mib:.3g} MiB ({state_bytes:,} bytes of state, {params_bytes:,} of "
+            f"parameters), above the limit of {MAX_EXPORT_BYTES / mib:g} MiB (fuzzyftc.limits.MAX_EXPORT_BYTES); "
+            "use fewer fuzzy sets or inputs"
+        )
 
 
 # -- layout -------------------------------------------------------------------------------------
@@ -247,7 +290,7 @@ def _field_comments(named_tuple_type) -> dict:
         return {}
     out = {}
     for match in re.finditer(r"^\s+(\w+):[^#\n]*#\s*(.+)$", source, re.MULTILINE):
-        out[match.group(1)] = match.group(2).replace("*/", "* /").strip()
+        out[match.group(1)] = comment_text(match.group(2).strip())
     return out
 
 
@@ -307,7 +350,7 @@ def _values(member: Member) -> list[str]:
     flat = np.asarray(member.value).ravel()
     if member.dtype == FLOAT:
         return [float_literal(float(v)) for v in flat]
-    return [str(int(v)) for v in flat]
+    return [int_literal(int(v)) for v in flat]
 
 
 def _wrap(items: list[str], indent: str, width: int = 100) -> str:
@@ -344,7 +387,7 @@ def _describe_configuration(scenario) -> list[str]:
     lines = []
     for name in type(config).model_fields:
         value = getattr(config, name)
-        lines.append(f"{name} = {value!r}")
+        lines.append(comment_text(f"{name} = {value!r}"))
     return lines
 
 
@@ -375,22 +418,23 @@ def _header(prefix, scenario, controller, plant, params, state, step, count) -> 
             f"typedef struct {{\n{fields}}} {prefix}_op_counts_t;\n"
             f"extern {prefix}_op_counts_t {prefix}_op_counts;\n"
         )
-    state_names = ", ".join(f"{b.name}[{b.size}]" for b in controller.states(scenario.controller, plant)) or "none"
-    states, inputs = ", ".join(plant.state_names), ", ".join(plant.input_names)
+    blocks = controller.states(scenario.controller, plant)
+    state_names = comment_text(", ".join(f"{b.name}[{b.size}]" for b in blocks) or "none")
+    states, inputs = comment_text(", ".join(plant.state_names)), comment_text(", ".join(plant.input_names))
     ram_state, ram_params = sum(m.bytes() for m in state), sum(m.bytes() for m in params)
     ram_state32, ram_params32 = sum(m.bytes(4) for m in state), sum(m.bytes(4) for m in params)
     return f"""/*
- * {prefix}_controller.h: the {controller.kind!r} controller of scenario {scenario.name!r}, as C99.
+ * {prefix}_controller.h: the {quoted(controller.kind)} controller of scenario {quoted(scenario.name)}, as C99.
  *
  * Generated by fuzzyftc (fuzzyftc export-c) from the controller's own Python law, the same
  * functions the simulation compiles; regenerate rather than edit. No dynamic allocation, no
  * library but <math.h>, fixed-size arrays.
  *
- * Controller: {controller.description}.
+ * Controller: {comment_text(controller.description)}.
  {config[1:]}.
  * Fixed in the code at export: the options that choose the law's branches (robust term,
  * leakage, shared basis) and every array size. Every other number is data in {P}.
- * Plant {plant.name!r}: measured state z = [{states}], command u = [{inputs}].
+ * Plant {quoted(plant.name)}: measured state z = [{states}], command u = [{inputs}].
  *
  * Discretisation (fuzzyftc sim.mode = "sampled", ambiguity A12): call {prefix}_step once per sample
  * t_k = k dt, dt = {float_literal(step.dt)} s, and hold u over [t_k, t_k + dt) (zero-order hold). It computes
@@ -443,7 +487,7 @@ def _source(prefix, scenario, program, entry, params, state, step, count) -> str
     _, ptree = _struct_definitions(prefix, "params", params)
     helpers = helper_sources(prefix)
     parts = [
-        f"/* {prefix}_controller.c: generated by fuzzyftc from scenario {scenario.name!r}; see "
+        f"/* {prefix}_controller.c: generated by fuzzyftc from scenario {quoted(scenario.name)}; see "
         f"{prefix}_controller.h. */",
         "#include <math.h>",
         "",
@@ -452,10 +496,10 @@ def _source(prefix, scenario, program, entry, params, state, step, count) -> str
     ]
     if count:
         parts += [f"{prefix}_op_counts_t {prefix}_op_counts;", ""]
-    for name in sorted(program.helpers):
+    for name in helper_order(program.helpers):
         parts += [helpers[name], ""]
     for cname, (dtype, values) in sorted(program.tables.items()):
-        items = [float_literal(float(v)) if dtype == FLOAT else str(int(v)) for v in values]
+        items = [float_literal(float(v)) if dtype == FLOAT else int_literal(int(v)) for v in values]
         parts += [f"static const {C_SCALAR[dtype]} {cname}[{len(values)}] = {{{', '.join(items)}}};", ""]
     parts += [f"const {P} {prefix}_default_params = {{\n{_initializer(ptree, 1)}\n}};", ""]
     # initial state tables and the fills of uniform arrays
@@ -489,4 +533,7 @@ def _source(prefix, scenario, program, entry, params, state, step, count) -> str
     n, q = int(np.sum(step.plant.orders)), int(step.orders.shape[0])
     signature = f"void {prefix}_step({S} *S, const {P} *P, {z_const}double z[{n}], double t, double u[{q}])"
     parts += [emit_function(entry, prefix, signature=signature, void_params=unused), ""]
+    code = "\n".join(parts[1:])
+    if needs_64_bit_long(code, program.helpers):
+        parts[4:4] = [LONG_CHECK.format(prefix=prefix), ""]
     return "\n".join(parts)

@@ -29,7 +29,7 @@ import numpy as np
 from numba import types
 
 from ..controllers.base import Controller, ControllerConfig
-from ..simulation.engine import compile_scenario, run_compiled
+from ..simulation.engine import check_memory, compile_scenario, run_compiled
 from .c_code import CController, ExportError, generate, sampled_scenario
 
 #: ``void <prefix>_step(state *, const params *, const double *z, double t, double *u)`` as Numba
@@ -205,8 +205,16 @@ def closed_loop_check(scenario, folder: Path, prefix: str = "fz", compiler: str 
     -------
     ClosedLoopCheck
         The largest absolute differences of the state, the command and the applied input.
+
+    Raises
+    ------
+    fuzzyftc.export.ExportError
+        If the controller cannot be exported or the C does not compile.
+    fuzzyftc.ScenarioError
+        If the two runs would allocate more memory than allowed (``FUZZYFTC_MEMORY_LIMIT``).
     """
     generated = generate(scenario, prefix)
+    check_memory(generated.scenario, 1, runs=2)  # the kernel's trajectory and the C's, side by side
     library = build_library(generated, folder, compiler)
     data, _lib = load_step(library, prefix)  # the CDLL stays loaded while _lib lives
     compiled = compile_scenario(generated.scenario)

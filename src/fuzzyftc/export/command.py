@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 
 #: exit code when ``--check`` finds the C and the simulation apart (or the C does not compile)
 EXIT_CHECK_FAILED = 4
@@ -33,17 +34,20 @@ def export_c(
 ):
     """Write the scenario's controller step as dependency-free C99 (header, source, replay test)."""
     from ..cli import _load
-    from ..command_line import console, fail, import_modules_or_fail
+    from ..command_line import EXIT_INTERRUPTED, console, fail, import_modules_or_fail
+    from ..scenarios import ScenarioError
     from .c_code import ExportError
     from .files import export_c as write_files
 
     import_modules_or_fail(module)
     sc = _load(scenario, set_)
     try:
-        with console.status(f"exporting {sc.name} (the first export of a session compiles the kernel)"):
+        with console.status(escape(f"exporting {sc.name} (the first export of a session compiles the kernel)")):
             files = write_files(sc, out, prefix)
-    except ExportError as exc:
+    except (ExportError, ScenarioError) as exc:
         fail(str(exc))
+    except KeyboardInterrupt:
+        fail(f"interrupted: {out} keeps its previous contents (if any)", EXIT_INTERRUPTED)
     g = files.generated
     ram = g.ram()
     mode = "" if sc.sim.mode == "sampled" else " (the scenario says sim.mode = 'continuous'; the C is its sampled mode)"
@@ -51,17 +55,20 @@ def export_c(
         f"{g.kind} controller of {sc.name} as C99{mode}: {files.header.name}, {files.source.name}, "
         f"{files.replay.name}, {files.trajectory.name} ({files.samples} samples) in {out}/",
         highlight=False,
+        markup=False,
         soft_wrap=True,
     )
     console.print(
         f"  state {ram['state']} bytes, parameters {ram['params']} bytes; step every dt = {g.dt:g} s"
         + ("; integrates the Butterworth filter (the law reads u_f)" if g.filtered else ""),
         highlight=False,
+        markup=False,
         soft_wrap=True,
     )
     console.print(
         f"  build and replay:  cd {out} && {files.compile_command} && {files.run_command}",
         highlight=False,
+        markup=False,
         soft_wrap=True,
     )
     if check:
@@ -81,6 +88,7 @@ def _check(sc, files, prefix, compiler, fail, console):
     console.print(
         f"  replay: {done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr.strip()}",
         highlight=False,
+        markup=False,
         soft_wrap=True,
     )
     with tempfile.TemporaryDirectory() as work:
@@ -92,6 +100,7 @@ def _check(sc, files, prefix, compiler, fail, console):
             f"max |u^f_C - u^f| = {result.max_applied_difference:.3g} (tolerance "
             f"{CLOSED_LOOP_TOLERANCE:g}): {'PASS' if worst <= CLOSED_LOOP_TOLERANCE else 'FAIL'}",
             highlight=False,
+            markup=False,
             soft_wrap=True,
         )
     if done.returncode != 0:
@@ -102,6 +111,7 @@ def _check(sc, files, prefix, compiler, fail, console):
             f"  the simulation against itself with x(0) moved by one ulp: max |dx| = {spread:.3g}"
             + (f", beyond {CLOSED_LOOP_TOLERANCE:g} from t = {since:g} s" if since < float("inf") else ""),
             highlight=False,
+            markup=False,
             soft_wrap=True,
         )
         why = (

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulation.engine import compile_scenario, run_compiled
-from .c_code import COMPILE_FLAGS, CController, generate
+from ..outputs import atomic_folder, check_output_folder
+from ..simulation.engine import check_memory, compile_scenario, run_compiled
+from .c_code import COMPILE_FLAGS, CController, comment_text, generate
 
 #: tolerance of the replay: |u - u_recorded| <= REPLAY_TOLERANCE max(1, |u_recorded|)
 REPLAY_TOLERANCE = 1e-9
@@ -119,7 +120,7 @@ int main(int argc, char **argv)
                 }}
                 ++failures;
             }}
-            if (error > worst || error != error) {{
+            if (worst_sample < 0 || error > worst || error != error) {{
                 worst = error;
                 worst_sample = samples;
             }}
@@ -136,39 +137,52 @@ int main(int argc, char **argv)
 
 def write_trajectory(path: Path, result, plant) -> int:
     """``t, z..., u...`` at every valid sample, each number as the shortest text that reads back
-    to the same double."""
+    to the same double; the header is one line whatever the plant's names hold (the replay skips it)."""
     rows = result.samples
     columns = [result.t[:rows], *result.z[:rows].T, *result.u[:rows].T]
-    header = ",".join(["t", *plant.state_names, *plant.input_names])
+    header = ",".join(["t", *map(comment_text, (*plant.state_names, *plant.input_names))])  # one line
     lines = [header] + [",".join(repr(float(v)) for v in row) for row in zip(*columns)]
     path.write_text("\n".join(lines) + "\n")
     return rows
 
 
 def export_c(scenario, out: Path, prefix: str = "fz") -> ExportedFiles:
-    """Write ``scenario``'s controller as C into ``out`` (see :mod:`fuzzyftc.export`).
+    """Write ``scenario``'s controller as C into the folder ``out`` (see :mod:`fuzzyftc.export`).
 
     Writes ``<prefix>_controller.h``, ``<prefix>_controller.c``, ``<prefix>_replay.c`` and
-    ``<prefix>_trajectory.csv`` (the kernel's sampled-mode run of the scenario, to replay).
+    ``<prefix>_trajectory.csv`` (the kernel's sampled-mode run of the scenario, to replay). The
+    folder is written as ``fuzzyftc run`` writes its own (:func:`fuzzyftc.outputs.atomic_folder`):
+    all the files or none, in a fresh folder that replaces ``out`` whole, never through a symbolic
+    link, and never into a folder of files fuzzyftc did not write.
 
     Raises
     ------
     fuzzyftc.export.ExportError
-        With a one-line message if the controller cannot be translated.
+        With a one-line message if the controller cannot be translated, or its step would be
+        larger than :data:`fuzzyftc.limits.MAX_EXPORT_BYTES`.
+    fuzzyftc.ScenarioError
+        If ``out`` cannot take the files, or the recorded run would allocate more memory than
+        allowed (:func:`fuzzyftc.simulation.engine.check_memory`); both before anything runs.
     """
     generated = generate(scenario, prefix)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    header = out / generated.header_name
-    source = out / generated.source_name
-    replay = out / f"{prefix}_replay.c"
-    trajectory = out / f"{prefix}_trajectory.csv"
-    header.write_text(generated.header)
-    source.write_text(generated.source)
-    replay.write_text(replay_program(prefix))
+    check_memory(generated.scenario, 1)
+    out = check_output_folder(out)
     compiled = compile_scenario(generated.scenario)
     result = run_compiled(compiled, 1)
-    samples = write_trajectory(trajectory, result, compiled.plant)
-    if not np.all(np.isfinite(result.u[:samples])):  # pragma: no cover - the kernel stops before
-        raise ValueError("non-finite commands in the recorded trajectory")
-    return ExportedFiles(generated, out, header, source, replay, trajectory, samples, result.outcome)
+    header, source, replay, trajectory = file_names(generated)
+    with atomic_folder(out) as staging:
+        (staging / header).write_text(generated.header)
+        (staging / source).write_text(generated.source)
+        (staging / replay).write_text(replay_program(prefix))
+        samples = write_trajectory(staging / trajectory, result, compiled.plant)
+        if not np.all(np.isfinite(result.u[:samples])):  # pragma: no cover - the kernel stops before
+            raise ValueError("non-finite commands in the recorded trajectory")
+    return ExportedFiles(
+        generated, out, out / header, out / source, out / replay, out / trajectory, samples, result.outcome
+    )
+
+
+def file_names(generated: CController) -> tuple[str, str, str, str]:
+    """The header, source, replay program and trajectory that :func:`export_c` writes."""
+    p = generated.prefix
+    return generated.header_name, generated.source_name, f"{p}_replay.c", f"{p}_trajectory.csv"

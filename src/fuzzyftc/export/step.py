@@ -15,10 +15,15 @@ does. Per sample ``t_k = k dt`` with the measured state ``z_k`` it does what
 4. only when the law reads the filtered command ``u_f`` (``fuzzy.inputs = "state+filtered"``,
    A4): the Butterworth filter (Fig. 1) fed the command limited to ``[actuator] limit``, by RK4
    with ``sim.substeps`` substeps of ``dt / substeps``, as the loop integrates it with the plant.
+
+One thing the loop does not do: a measurement with a non-finite entry (or a non-finite ``t``)
+gives ``u = nan`` and changes nothing else. Where the simulation would stop the run, the firmware
+decides, and the states are not poisoned for the samples after.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -54,8 +59,16 @@ class SampledStep(NamedTuple):
 
 def sampled_step(step, z, t, u):
     """One sample: ``u`` (q,) from the measured state ``z`` (n,) at time ``t`` [s]; advances the
-    controller's states in ``step`` to the next sample (see the module docstring)."""
+    controller's states in ``step`` to the next sample (see the module docstring).
+
+    A measurement with a non-finite entry, or a non-finite ``t``, gives ``u = nan`` in every entry
+    and leaves the states as they were: the firmware decides what to do (the simulation would
+    have stopped such a run), and the next finite sample continues from the last good state."""
     q = step.orders.shape[0]
+    if not _finite_measurement(z, t):
+        for i in range(q):
+            u[i] = math.nan
+        return
     for i in range(q):
         reference_derivatives(step.reference, i, t, step.orders[i] + 1, step.yd)
     if step.filtered:
@@ -77,6 +90,16 @@ def sampled_step(step, z, t, u):
                 )
                 filter_rates(stage, step.filter_stage, step.command, q, 0, step.filter_den, step.filter_rate)
             _rk4_update(step.filter_state, step.filter_rate, h_sub, count)
+
+
+def _finite_measurement(z, t):
+    """Whether ``t`` and every entry of ``z`` are finite."""
+    if not math.isfinite(t):
+        return False
+    for j in range(z.shape[0]):
+        if not math.isfinite(z[j]):
+            return False
+    return True
 
 
 def pack_step(compiled) -> SampledStep:

@@ -35,8 +35,10 @@ from __future__ import annotations
 
 import ast
 import builtins
+import dataclasses
 import inspect
 import math
+import re
 import textwrap
 import types as pytypes
 from dataclasses import dataclass, field
@@ -63,6 +65,14 @@ PRIMARY, UNARY, MUL, ADD, REL, EQ, AND, OR, COND = 16, 15, 13, 12, 10, 9, 5, 4, 
 
 NO_VALUE = object()
 PACKAGE = Path(__file__).resolve().parents[1]  # the fuzzyftc package folder
+
+# Numba's integers are int64, and its arithmetic on them wraps; C's signed overflow is undefined.
+# The translator bounds every integer (an interval), writes plain C where the result provably
+# fits and a wrapping helper where it may not (docs/export_c.md, "Integers").
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+FULL = (INT64_MIN, INT64_MAX)  # nothing known
+EMPTY = (1, 0)  # no value at all: code that never runs for the exported data
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # what any C long holds
 
 
 @dataclass(frozen=True)
@@ -131,6 +141,9 @@ class Val:
     nonneg: bool = False  # an integer known to be >= 0
     offset: Any = None  # arrays: the element offset (a Val) from ``code``, the base pointer
     elements: tuple = ()  # a runtime tuple literal: its element Vals
+    bounds: Any = None  # integers: (lo, hi) that the value provably lies in (None: any int64)
+    facts: tuple = ()  # conditions: (C local, lo, hi) that hold for a local where the condition is true
+    source_constant: bool = False  # a constant written in the source (CPython folds arithmetic on these)
 
     @property
     def is_const(self) -> bool:
@@ -143,13 +156,101 @@ def literal(value) -> Val:
         return Val("1" if value else "0", BOOL, const=bool(value), nonneg=True)
     if isinstance(value, (int, np.integer)):
         v = int(value)
-        return Val(str(v), INT, PRIMARY if v >= 0 else UNARY, const=v, nonneg=v >= 0)
+        if not INT64_MIN <= v <= INT64_MAX:
+            raise TranslationError(f"the integer {v} is outside Numba's int64")
+        return Val(int_literal(v), INT, PRIMARY if v >= 0 or v == INT64_MIN else UNARY, const=v, nonneg=v >= 0)
     if isinstance(value, (float, np.floating)):
         x = float(value)
         return Val(
             float_literal(x), FLOAT, UNARY if (x < 0 or (x == 0 and math.copysign(1, x) < 0)) else PRIMARY, const=x
         )
     raise TypeError(value)
+
+
+def int_literal(v: int) -> str:
+    """An int64 as C: ``-9223372036854775808`` would be the negation of a constant too large for
+    any signed type, so the smallest is written as a difference."""
+    return "(-9223372036854775807 - 1)" if v == INT64_MIN else str(v)
+
+
+def wrap_int64(v: int) -> int:
+    """``v`` as Numba's int64 arithmetic leaves it (two's complement, modulo 2**64)."""
+    return (v - INT64_MIN) % 2**64 + INT64_MIN
+
+
+def float_to_int64(x: float) -> int:
+    """``int(x)`` as the compiled kernel computes it on x86-64: truncation, and ``INT64_MIN`` for
+    NaN and for values outside int64 (the instruction's "integer indefinite")."""
+    if math.isfinite(x) and -(2.0**63) <= x < 2.0**63:
+        return int(x)
+    return INT64_MIN
+
+
+# -- integer intervals ----------------------------------------------------------------------------
+
+
+def is_empty(b) -> bool:
+    return b[0] > b[1]
+
+
+def hull(a, b):
+    """The smallest interval holding both."""
+    if is_empty(a):
+        return b
+    if is_empty(b):
+        return a
+    return (min(a[0], b[0]), max(a[1], b[1]))
+
+
+def intersect(a, b):
+    return (max(a[0], b[0]), min(a[1], b[1]))
+
+
+def fits_int64(b) -> bool:
+    return is_empty(b) or (INT64_MIN <= b[0] and b[1] <= INT64_MAX)
+
+
+def interval_arithmetic(op, a, b):
+    """The exact interval of ``a op b`` (Python integers, no wrapping) for ``+ - * // %`` and
+    ``min``/``max`` (``op`` an ast operator class or ``"min"``/``"max"``)."""
+    if is_empty(a) or is_empty(b):
+        return EMPTY
+    if op is ast.Add:
+        return (a[0] + b[0], a[1] + b[1])
+    if op is ast.Sub:
+        return (a[0] - b[1], a[1] - b[0])
+    if op is ast.Mult:
+        corners = [x * y for x in a for y in b]
+        return (min(corners), max(corners))
+    if op is ast.FloorDiv:  # b excludes 0: monotone in each argument, extremes at the corners
+        corners = [x // y for x in a for y in b]
+        return (min(corners), max(corners))
+    if op is ast.Mod:  # Python's %: the sign of b
+        return (0, b[1] - 1) if b[0] > 0 else (b[0] + 1, 0)
+    if op == "min":
+        return (min(a[0], b[0]), min(a[1], b[1]))
+    if op == "max":
+        return (max(a[0], b[0]), max(a[1], b[1]))
+    raise ValueError(op)
+
+
+def bounds_of(v: Val):
+    """The interval an integer (or boolean) value provably lies in."""
+    if v.is_const and isinstance(v.const, (bool, int)):
+        return (int(v.const), int(v.const))
+    if v.type == BOOL:
+        return (0, 1)
+    if v.bounds is not None:
+        return v.bounds
+    return (0, INT64_MAX) if v.nonneg else FULL
+
+
+def needs_64_bit_long(code: str, helpers) -> bool:
+    """Whether C code relies on a 64-bit ``long``: an integer constant beyond 32 bits, or a helper
+    that computes Numba's int64 (a C ``long`` may have 32 bits, e.g. on a Cortex-M)."""
+    if set(helpers) & WIDE_HELPERS:
+        return True
+    return any(int(d) > INT32_MAX for d in re.findall(r"(?<![\w.])(\d+)(?![\w.])", code))
 
 
 def float_literal(v: float) -> str:
@@ -314,13 +415,66 @@ MATH_FUNCTIONS = {  # math.<name>: (C function, arity, result type)
 MATH_CONSTANTS = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
 BUILTINS = ("range", "abs", "min", "max", "float", "int", "bool", "len")
 NUMBA_CASTS = {"int64": INT, "int32": INT, "intp": INT, "uint64": INT, "uint32": INT, "uintp": INT, "float64": FLOAT}
+# what the integer casts keep unchanged (the C keeps every integer a long, as int64)
+NUMBA_CAST_RANGES = {
+    "int64": (-(2**63), 2**63 - 1),
+    "intp": (-(2**63), 2**63 - 1),
+    "int32": (-(2**31), 2**31 - 1),
+    "uint64": (0, 2**63 - 1),  # beyond, Numba's unsigned values have no int64 of the same value
+    "uintp": (0, 2**63 - 1),
+    "uint32": (0, 2**32 - 1),
+}
 # operations the instrumented build counts (docs/export_c.md)
 COUNTED = ("add", "mul", "div", "compare") + tuple(sorted({c for c, _, t in MATH_FUNCTIONS.values() if t == FLOAT}))
 
 
 def helper_sources(prefix: str) -> dict[str, str]:
-    """Small C helpers with Python's semantics, emitted when the code uses them."""
+    """Small C helpers with Python's semantics, emitted when the code uses them (with the helpers
+    they call, :data:`HELPER_NEEDS`, in :func:`helper_order`)."""
     return {
+        "int64_bits": (
+            f"static long {prefix}_int64_bits(unsigned long bits)\n{{\n"
+            "    /* the long with these two's-complement bits: Numba's int64 arithmetic wraps, C's signed\n"
+            "       overflow is undefined, so it is done on unsigned long and converted back */\n"
+            "    return bits <= (unsigned long)-1 >> 1 ? (long)bits : -(long)~bits - 1;\n}"
+        ),
+        "wrapping_add": (
+            f"static long {prefix}_wrapping_add(long a, long b)\n{{\n"
+            f"    return {prefix}_int64_bits((unsigned long)a + (unsigned long)b);\n}}"
+        ),
+        "wrapping_sub": (
+            f"static long {prefix}_wrapping_sub(long a, long b)\n{{\n"
+            f"    return {prefix}_int64_bits((unsigned long)a - (unsigned long)b);\n}}"
+        ),
+        "wrapping_mul": (
+            f"static long {prefix}_wrapping_mul(long a, long b)\n{{\n"
+            f"    return {prefix}_int64_bits((unsigned long)a * (unsigned long)b);\n}}"
+        ),
+        "wrapping_neg": (
+            f"static long {prefix}_wrapping_neg(long a)\n{{\n"
+            f"    return {prefix}_int64_bits(0UL - (unsigned long)a);\n}}"
+        ),
+        "wrapping_abs": (
+            f"static long {prefix}_wrapping_abs(long a)\n{{\n"
+            f"    return a < 0 ? {prefix}_wrapping_neg(a) : a;  /* abs(INT64_MIN) is INT64_MIN, as in Numba */\n}}"
+        ),
+        "float_to_int": (
+            f"static long {prefix}_float_to_int(double x)\n{{\n"
+            "    /* int(x) truncates; NaN and values outside int64 give INT64_MIN, as the kernel on x86-64 */\n"
+            "    return x >= -9223372036854775808.0 && x < 9223372036854775808.0 ? (long)x : "
+            "(-9223372036854775807 - 1);\n}"
+        ),
+        "floordiv_int64": (
+            f"static long {prefix}_floordiv_int64(long a, long b)\n{{\n"
+            "    if (b == -1) {\n"
+            "        return a < -9223372036854775807 ? 0 : -a;  /* Numba: INT64_MIN // -1 is 0 */\n"
+            "    }\n"
+            f"    return {prefix}_floordiv(a, b);\n}}"
+        ),
+        "mod_int64": (
+            f"static long {prefix}_mod_int64(long a, long b)\n{{\n"
+            f"    return b == -1 ? 0 : {prefix}_mod(a, b);  /* INT64_MIN % -1 overflows in C */\n}}"
+        ),
         "fmin": f"static double {prefix}_fmin(double a, double b)\n{{\n    return b < a ? b : a;  /* Python's min */"
         "\n}",
         "fmax": f"static double {prefix}_fmax(double a, double b)\n{{\n    return b > a ? b : a;  /* Python's max */"
@@ -337,6 +491,37 @@ def helper_sources(prefix: str) -> dict[str, str]:
             "    return (r != 0 && (r < 0) != (b < 0)) ? r + b : r;\n}"
         ),
     }
+
+
+HELPER_NEEDS = {
+    "wrapping_add": ("int64_bits",),
+    "wrapping_sub": ("int64_bits",),
+    "wrapping_mul": ("int64_bits",),
+    "wrapping_neg": ("int64_bits",),
+    "wrapping_abs": ("wrapping_neg",),
+    "floordiv_int64": ("floordiv",),
+    "mod_int64": ("mod",),
+}
+# helpers that compute int64 and so need a 64-bit long
+WIDE_HELPERS = {"int64_bits", "float_to_int", "floordiv_int64", "mod_int64"}
+
+
+#: in a source whose integers need Numba's int64: a compiler whose long is narrower stops here
+LONG_CHECK = (
+    "/* The law's integers are Numba's int64: this file needs a 64-bit long (an error here means it is not). */\n"
+    "typedef char {prefix}_long_has_64_bits[(unsigned long)-1 == 18446744073709551615UL ? 1 : -1];"
+)
+
+
+def helper_order(used) -> list[str]:
+    """``used`` helpers in alphabetical order, each after the helpers it calls."""
+    done: list[str] = []
+    pending = sorted(used)
+    while pending:
+        ready = next(h for h in pending if all(n in done for n in HELPER_NEEDS.get(h, ())))
+        done.append(ready)
+        pending.remove(ready)
+    return done
 
 
 # -- the whole program --------------------------------------------------------------------------
@@ -360,6 +545,7 @@ class Specialization:
     declarations: list = field(default_factory=list)  # (cname, C declaration, declared where first assigned)
     param_decls: list = field(default_factory=list)  # C declarations of the used parameters
     calls: set = field(default_factory=set)  # cnames of the specialisations it calls
+    return_bounds: Any = None  # an integer result: the interval it lies in
     done: bool = False
 
 
@@ -367,15 +553,26 @@ class Program:
     """Every C function, table and helper reached from one entry, and the struct fields used.
 
     ``mutable`` is the set of field roots that are written; the code refers to a field as
-    ``S->...`` (state) if it is in it and ``P->...`` (parameters) otherwise. The exporter runs the
-    translation twice: first to find the written fields, then with them.
+    ``S->...`` (state) if it is in it and ``P->...`` (parameters) otherwise. ``param_bounds``
+    holds, per specialisation, the interval of each integer argument (of each element, for
+    arrays) over its call sites. The exporter runs the translation until both settle
+    (:func:`translate_settled`): first to find the written fields and the intervals, then with them.
     """
 
-    def __init__(self, prefix: str, mutable: set, count: bool = False, overrides: dict | None = None):
+    def __init__(
+        self,
+        prefix: str,
+        mutable: set,
+        count: bool = False,
+        overrides: dict | None = None,
+        param_bounds: dict | None = None,
+    ):
         self.prefix = prefix
         self.mutable = set(mutable)
         self.count = count
         self.overrides = overrides or {}  # name -> object, as kernel_for substitutes the controller's entries
+        self.param_bounds: dict = dict(param_bounds or {})  # spec key -> per argument: interval or None
+        self.widened: set = set()  # spec keys whose intervals grew after they were translated
         self.written: set = set()  # field roots written
         self.values: dict = {}  # path -> value of every field leaf the code refers to (arrays and floats)
         self.accessed: set = set()  # paths of the leaves it reads or writes (the structs' members)
@@ -385,11 +582,18 @@ class Program:
         self.helpers: set = set()
         self.tables: dict = {}  # cname -> (ctype, values)
         self.root_value: Any = None  # the named tuple at path () (for the order of the structs' members)
+        self.reserved = {f"{prefix}_{name}" for name in helper_sources(prefix)}  # no function takes a helper's name
+
+    def use_helper(self, name: str) -> None:
+        """Emit the helper ``name`` and those it calls."""
+        self.helpers.add(name)
+        for needed in HELPER_NEEDS.get(name, ()):
+            self.use_helper(needed)
 
     def function_name(self, label: str) -> str:
         base = f"{self.prefix}_{label}"
         name, k = base, 2
-        while name in self.names:
+        while name in self.names or name in self.reserved:
             name, k = f"{base}_{k}", k + 1
         self.names.add(name)
         return name
@@ -399,16 +603,27 @@ class Program:
         holder = "S" if ("field",) + path in self.mutable else "P"
         return f"{holder}->" + ".".join(member_name(p) for p in path), holder
 
-    def specialize(self, function, label: str, args: list, site: str, entry_name: str | None = None) -> Specialization:
+    def specialize(
+        self, function, label: str, args: list, site: str, entry_name: str | None = None, arg_bounds=None
+    ) -> Specialization:
         key = (function, tuple(_arg_key(a) for a in args))
+        recorded = self.param_bounds.get(key)
+        merged = tuple(
+            None if new is None else new if old is None else hull(old, new)
+            for old, new in zip(recorded or (None,) * len(args), arg_bounds or (None,) * len(args))
+        )
+        if merged != recorded:
+            self.param_bounds[key] = merged
         spec = self.specs.get(key)
         if spec is not None:
             if not spec.done:
                 raise TranslationError(f"{site}: {label} calls itself; recursion cannot be translated")
+            if merged != recorded:
+                self.widened.add(key)  # translated for narrower arguments: translate again
             return spec
         spec = Specialization(entry_name or self.function_name(label), function)
         self.specs[key] = spec
-        FunctionTranslator(self, function, label, args, spec).run()
+        FunctionTranslator(self, function, label, args, spec, merged).run()
         spec.done = True
         self.order.append(spec)
         return spec
@@ -429,6 +644,26 @@ class Program:
             keep.add(name)
             stack.extend(by_name[name].calls)
         return [s for s in self.order if s.cname in keep]
+
+
+PROGRAM_PASSES, PROGRAM_WIDEN_AFTER = 24, 8
+
+
+def translate_settled(translate_once):
+    """``translate_once(mutable, param_bounds) -> (program, entry)``, run until the fields the code
+    writes and the intervals of the functions' integer arguments no longer change (arguments whose
+    intervals still grow after ``PROGRAM_WIDEN_AFTER`` passes are taken as any int64)."""
+    mutable: set = set()
+    bounds: dict = {}
+    for passes in range(1, PROGRAM_PASSES + 1):
+        program, entry = translate_once(mutable, bounds)
+        if program.written == mutable and not program.widened:
+            return program, entry
+        mutable, bounds = set(program.written), dict(program.param_bounds)
+        if passes >= PROGRAM_WIDEN_AFTER:
+            for key in program.widened:
+                bounds[key] = tuple(None if b is None else FULL for b in bounds[key])
+    raise TranslationError("the fields written by the step and the intervals of its integers do not settle")
 
 
 def _arg_key(arg: Val):
@@ -470,9 +705,13 @@ def function_source(function) -> tuple[ast.FunctionDef, str, int]:
     return node, short, function.__code__.co_firstlineno
 
 
+LOCAL_PASSES, LOCAL_WIDEN_AFTER = 128, 32
+
+
 class FunctionTranslator:
-    def __init__(self, program: Program, function, label: str, args: list, spec: Specialization):
+    def __init__(self, program: Program, function, label: str, args: list, spec: Specialization, arg_bounds=None):
         self.program = program
+        self.arg_bounds = list(arg_bounds or (None,) * len(args))
         self.function = function
         self.label = label
         self.spec = spec
@@ -506,15 +745,27 @@ class FunctionTranslator:
                 self.fail(fn, f"parameter {names[k]!r} has no argument")
             args.append(self.constant_expr(defaults[k]))
         self.param_names = names
+        self.arg_bounds += [None] * (len(args) - len(self.arg_bounds))
         self.scan(fn)
         seeded: dict = {}
-        for _ in range(8):  # widening of local types (int to float) converges in a step or two
-            self.setup(args, seeded)
+        seeded_bounds: dict = {}
+        # widening of local types (int to float) converges in a pass or two. The intervals of the
+        # integer locals settle when every read saw the final one; a local read before it is
+        # updated in a loop (an accumulator) needs as many passes as the loops around its updates
+        # run, a pass being one more iteration of each; those still growing after
+        # LOCAL_WIDEN_AFTER passes are any int64
+        for passes in range(1, LOCAL_PASSES + 1):
+            self.setup(args, seeded, seeded_bounds)
             body = self.block(fn.body)
             if self.widened:
-                seeded = dict(self.local_types)
+                seeded, seeded_bounds = dict(self.local_types), dict(self.local_bounds)
                 continue
-            break
+            unsettled = {c for c, seen in self.bounds_read.items() if seen - {self.local_bounds[c]}}
+            if not unsettled or passes >= max(self.local_trips.get(c, 1) for c in unsettled):
+                break
+            seeded_bounds = dict(self.local_bounds)
+            if passes >= LOCAL_WIDEN_AFTER:
+                seeded_bounds.update(dict.fromkeys(unsettled, FULL))
         else:
             self.fail(fn, "the types of its locals do not settle")
         self.finish(body)
@@ -529,6 +780,9 @@ class FunctionTranslator:
         self.assign_count: dict = {}
         self.loop_targets: set = set()
         for node in ast.walk(fn):
+            for name in _identifiers(node):
+                if not name.isascii():
+                    self.fail(node, f"the name {name!r} is not ASCII, which C compilers need not accept")
             if isinstance(node, (ast.FunctionDef, ast.Lambda, ast.ClassDef)) and node is not fn:
                 self.fail(node, "nested functions and classes cannot be translated")
             targets = []
@@ -551,6 +805,9 @@ class FunctionTranslator:
             if name in self.param_names:
                 self.fail(fn, f"loop variable {name!r} is also a parameter")
         self.local_names = set(self.assign_count) | set(self.param_names)
+        for name in self.local_names:
+            if name.startswith(f"{self.program.prefix}_"):
+                self.fail(fn, f"the local name {name!r} starts with the prefix of the C names; rename it")
         # a loop variable is read only inside loops over it, and assigned only by them, so that
         # C's scoping of `for (long j = ...)` agrees with Python's
         for node in ast.walk(fn):
@@ -589,13 +846,24 @@ class FunctionTranslator:
             ):
                 self.fail(sub, f"loop variable {sub.id!r} is read outside its loop")
 
-    def setup(self, args, seeded):
+    def setup(self, args, seeded, seeded_bounds):
         self.widened = False
         self.local_types: dict = dict(seeded)  # name -> scalar type or ArrayType of a pointer local
         self.local_arrays: dict = {}  # name -> ArrayType of a local C array
+        self.local_array_bounds: dict = {}  # name -> interval of the elements of an integer local array
         self.bindings: dict = {}  # name -> Val known at translation time
         self.loop_nonneg: dict = {}
         self.local_nonneg: dict = {}
+        # integer locals: the interval of every value assigned (in this pass and the ones before),
+        # the intervals that reads saw, the iterations of the loops around their assignments
+        self.local_bounds: dict = dict(seeded_bounds)
+        self.bounds_read: dict = {}
+        self.local_trips: dict = {}
+        self.trips: float = 1  # iterations of the loops around the statement being translated
+        self.loop_bounds: dict = {}  # loop variable -> interval
+        self.facts: dict = {}  # local -> interval it lies in where the conditions around hold
+        self.param_elements: dict = {}  # index of an array parameter -> interval of its elements
+        self.return_bounds = EMPTY
         self.spec.params = []
         self.spec.written, self.spec.accessed = set(), set()
         self.spec.calls = set()
@@ -607,13 +875,65 @@ class FunctionTranslator:
                 self.bindings[name] = arg
                 continue
             cname = c_name(name)
+            bounds = self.arg_bounds[k] or FULL
             if isinstance(arg.type, ArrayType):
                 t = ArrayType(arg.type.dtype, arg.type.shape, ("param", len(self.spec.params)))
+                self.param_elements[len(self.spec.params)] = bounds
                 self.spec.params.append((cname, t, k))
             else:
+                if arg.type == INT:
+                    self.local_bounds[cname] = hull(self.local_bounds.get(cname, EMPTY), bounds)
                 self.spec.params.append((cname, arg.type, k))
         self.param_index = {c: i for i, (c, _, _) in enumerate(self.spec.params)}
         self.param_by_name = {self.param_names[k]: (c, t) for c, t, k in self.spec.params}
+
+    # -- integer intervals -----------------------------------------------------------------------
+    def note_assignment(self, cname: str, value: Val) -> None:
+        """An integer local is assigned ``value``: its interval grows to hold it."""
+        if value.type not in (INT, BOOL) or isinstance(self.local_types.get(cname), ArrayType):
+            return
+        self.local_bounds[cname] = hull(self.local_bounds.get(cname, EMPTY), bounds_of(value))
+        self.local_trips[cname] = max(self.local_trips.get(cname, 1), self.trips)
+        self.facts.pop(cname, None)  # what a condition said about it no longer holds
+
+    def local_interval(self, cname: str):
+        """The interval of an integer local where it is read (narrowed by the conditions around)."""
+        bounds = self.local_bounds.get(cname, FULL)
+        self.bounds_read.setdefault(cname, set()).add(bounds)
+        return intersect(bounds, self.facts[cname]) if cname in self.facts else bounds
+
+    def element_bounds(self, t: ArrayType):
+        """The interval of an integer array's elements: a parameter field's values as exported (an
+        integer parameter is structure: counts, offsets, indices), any int64 for a state field."""
+        if t.dtype == BOOL:
+            return (0, 1)
+        if t.dtype != INT:
+            return None
+        kind = t.root[0] if t.root else None
+        if kind == "field":
+            if t.root in self.program.mutable:
+                return FULL
+            value = self.program.values.get(t.root[1:])
+            return (int(value.min()), int(value.max())) if value is not None and value.size else EMPTY
+        if kind == "table":
+            values = [int(v) for v in self.program.tables[t.root[1]][1]]
+            return (min(values), max(values))
+        if kind == "local":
+            return self.local_array_bounds.get(t.root[1], FULL)
+        if kind == "param":
+            return self.param_elements.get(t.root[1], FULL)
+        return FULL
+
+    def drop_facts(self, stmts) -> None:
+        """Forget what conditions said about the locals that ``stmts`` assign (a loop body: its
+        later iterations see the new values)."""
+        stored = {n.id for s in stmts for n in ast.walk(s) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
+        for name in stored:
+            self.facts.pop(c_name(name), None)
+
+    def with_facts(self, facts) -> None:
+        for cname, lo, hi in facts:
+            self.facts[cname] = intersect(self.facts.get(cname, FULL), (lo, hi))
 
     # -- marking accesses ------------------------------------------------------------------------
     def mark(self, array_type: ArrayType, write: bool, node):
@@ -626,6 +946,9 @@ class FunctionTranslator:
         elif root and root[0] == "field":
             self.program.accessed.add(root[1:])
             if write:
+                value = self.program.values.get(root[1:])
+                if array_type.dtype == INT and value is not None and value.dtype != np.int64:
+                    self.fail(node, f"writing into an array of {value.dtype} (the C array is long; make it int64)")
                 self.program.written.add(root)
                 self.spec.pure = False
         elif write:
@@ -666,23 +989,40 @@ class FunctionTranslator:
             test = self.test(node.test)
             if test.is_const:
                 return self.block(node.body if test.const else node.orelse)
-            body, orelse = self.block(node.body), self.block(node.orelse)
+            saved = dict(self.facts)
+            self.with_facts(test.facts)
+            body = self.block(node.body)
+            self.facts = dict(saved)
+            orelse = self.block(node.orelse)
+            self.facts = saved
+            self.drop_facts(node.body + node.orelse)
             return [If(test, body, orelse)]
         if isinstance(node, ast.For):
             return self.for_loop(node)
         if isinstance(node, ast.While):
             if node.orelse:
                 self.fail(node, "while ... else cannot be translated")
+            saved = dict(self.facts)
+            self.drop_facts(node.body)  # the condition is read again after the body ran
             test = self.test(node.test)
             if test.is_const and not test.const:
+                self.facts = saved
                 return []
-            return [While(test, self.block(node.body))]
+            self.with_facts(test.facts)
+            trips, self.trips = self.trips, math.inf
+            body = self.block(node.body)
+            self.trips = trips
+            self.facts = saved
+            self.drop_facts(node.body)
+            return [While(test, body)]
         if isinstance(node, ast.Return):
             if node.value is None:
                 self.returns.append(None)
                 return [Return(None)]
             v = self.scalar(node.value, "a returned value")
             self.returns.append(v.type)
+            if v.type == INT:
+                self.return_bounds = hull(self.return_bounds, bounds_of(v))
             return [Return(v)]
         if isinstance(node, ast.Continue):
             return [Jump("continue")]
@@ -731,6 +1071,7 @@ class FunctionTranslator:
                 or unify(self.param_by_name[name][1], value.type) != self.param_by_name[name][1]
             ):
                 self.fail(node, f"parameter {name!r} is reassigned a value of another type")
+            self.note_assignment(cname, value)
             return [SetLocal(cname, value)]
         if value.elements:  # a tuple literal: a local C array
             if not single:
@@ -738,6 +1079,7 @@ class FunctionTranslator:
             dtype = FLOAT if any(e.type == FLOAT for e in value.elements) else INT
             t = ArrayType(dtype, (len(value.elements),), ("local", cname))
             self.local_arrays[cname] = t
+            self.local_array_bounds[cname] = _elements_hull(value.elements)
             self.bindings[name] = Val(cname, t, names=frozenset({cname}), offset=literal(0))
             return [LocalArray(cname, list(value.elements))]
         if isinstance(value.type, (StructRef, FunctionRef, Module, Builtin, TupleType)) or value.is_const:
@@ -766,6 +1108,7 @@ class FunctionTranslator:
             self.local_types[cname] = unify(known, value.type)
             self.widened = True
         self.local_nonneg[cname] = single and value.nonneg
+        self.note_assignment(cname, value)
         return [SetLocal(cname, value)]
 
     def aug_assign(self, node: ast.AugAssign) -> list:
@@ -790,7 +1133,8 @@ class FunctionTranslator:
                     self.local_types[cname] = unify(known, full.type)
                     self.widened = True
                 self.local_nonneg[cname] = False
-            compound = self.compound(op, known, rhs)
+            self.note_assignment(cname, full)
+            compound = self.compound(op, known, rhs, self.overflows(op, current, rhs))
             if compound:
                 return [SetLocal(cname, rhs, compound)]
             return [SetLocal(cname, full)]
@@ -800,14 +1144,17 @@ class FunctionTranslator:
             full = self.binop(op, element, rhs, node)
             if element.type != unify(element.type, full.type):
                 self.fail(node, "an in-place update that stores a float into an integer array")
-            compound = self.compound(op, element.type, rhs)
+            compound = self.compound(op, element.type, rhs, self.overflows(op, element, rhs))
             if compound:
                 return [Store(element.code, element.names, rhs, compound)]
             return [Store(element.code, element.names, full)]
         self.fail(node, f"in-place update of {type(node.target).__name__}")
 
-    def compound(self, op, target_type, rhs) -> str | None:
-        """``x op= E`` in C is ``x = x op (E)``, as in Python, when the types need no conversion."""
+    def compound(self, op, target_type, rhs, overflows: bool = False) -> str | None:
+        """``x op= E`` in C is ``x = x op (E)``, as in Python, when the types need no conversion
+        (and an integer result cannot overflow: else the full form calls a wrapping helper)."""
+        if overflows:
+            return None
         if self.program.count and (target_type == FLOAT or rhs.type == FLOAT):
             return None  # counted in its full form
         if op in (ast.Add, ast.Sub, ast.Mult) and (target_type == FLOAT or rhs.type != FLOAT):
@@ -860,15 +1207,30 @@ class FunctionTranslator:
             hoisted = f"{c_name(node.target.id)}_stop"  # set right before its loop, so loops may share it
             self.local_types[hoisted] = INT
             out.append(SetLocal(hoisted, stop))
-            stop = Val(hoisted, INT, names=frozenset({hoisted}), nonneg=stop.nonneg)
+            stop = Val(hoisted, INT, names=frozenset({hoisted}), nonneg=stop.nonneg, bounds=bounds_of(stop))
         var = c_name(node.target.id)
         nonneg = (start.nonneg and step > 0) or (step < 0 and stop.is_const and stop.const >= -1)
-        saved = self.loop_nonneg.get(var)
-        self.loop_nonneg[var] = nonneg
+        (start_lo, start_hi), (stop_lo, stop_hi) = bounds_of(start), bounds_of(stop)
+        if step > 0:
+            values, trips = (start_lo, stop_hi - 1), max(0, -((start_lo - stop_hi) // step))
+            counter_overflows = stop_hi - 1 + step > INT64_MAX
+        else:
+            values, trips = (stop_lo + 1, start_hi), max(0, -((stop_lo - start_hi) // -step))
+            counter_overflows = stop_lo + 1 + step < INT64_MIN
+        if counter_overflows:
+            self.fail(node, f"range(...) with step {step} whose counter may leave int64 after the last iteration")
+        saved = self.loop_nonneg.get(var), self.loop_bounds.get(var)
+        self.loop_nonneg[var], self.loop_bounds[var] = nonneg, values
+        saved_facts, saved_trips = dict(self.facts), self.trips
+        self.drop_facts(node.body)
+        self.trips = self.trips * trips if trips else 0
         body = self.block(node.body)
+        self.trips, self.facts = saved_trips, saved_facts
+        self.drop_facts(node.body)
         self.loop_nonneg.pop(var)
-        if saved is not None:
-            self.loop_nonneg[var] = saved
+        self.loop_bounds.pop(var)
+        if saved[0] is not None:
+            self.loop_nonneg[var], self.loop_bounds[var] = saved
         out.append(For(var, start, stop, step, body))
         return out
 
@@ -895,8 +1257,12 @@ class FunctionTranslator:
 
     def expr(self, node, test=False) -> Val:
         if isinstance(node, ast.Constant):
-            if isinstance(node.value, (bool, int, float)):
-                return literal(node.value)
+            if isinstance(node.value, int) and not isinstance(node.value, bool):
+                if not INT64_MIN <= node.value <= INT64_MAX:
+                    self.fail(node, f"the integer constant {node.value} does not fit Numba's int64")
+                return dataclasses.replace(literal(node.value), source_constant=True)
+            if isinstance(node.value, (bool, float)):
+                return dataclasses.replace(literal(node.value), source_constant=True)
             self.fail(node, f"the constant {node.value!r}")
         if isinstance(node, ast.Name):
             return self.load_name(node.id, node)
@@ -927,6 +1293,7 @@ class FunctionTranslator:
                 names=cond.names | a.names | b.names,
                 pure=cond.pure and a.pure and b.pure,
                 nonneg=a.nonneg and b.nonneg,
+                bounds=hull(bounds_of(a), bounds_of(b)) if t == INT else None,
             )
         if isinstance(node, ast.Call):
             return self.call(node)
@@ -945,16 +1312,23 @@ class FunctionTranslator:
             c, t = self.param_by_name[name]
             if isinstance(t, ArrayType):
                 return Val(c, t, names=frozenset({c}), offset=literal(0))
-            return Val(c, t, names=frozenset({c}))
+            return Val(c, t, names=frozenset({c}), bounds=self.local_interval(c) if t == INT else None)
         if name in self.loop_targets and cname in self.loop_nonneg:
-            return Val(cname, INT, names=frozenset({cname}), nonneg=self.loop_nonneg[cname])
+            bounds = self.loop_bounds[cname]
+            return Val(cname, INT, names=frozenset({cname}), nonneg=self.loop_nonneg[cname], bounds=bounds)
         if name in self.local_names:
             t = self.local_types.get(cname)
             if t is None:
                 self.fail(node, f"{name!r} is read before it is assigned")
             if isinstance(t, ArrayType):
                 return Val(cname, t, names=frozenset({cname}), offset=literal(0))
-            return Val(cname, t, names=frozenset({cname}), nonneg=self.local_nonneg.get(cname, False))
+            return Val(
+                cname,
+                t,
+                names=frozenset({cname}),
+                nonneg=self.local_nonneg.get(cname, False),
+                bounds=self.local_interval(cname) if t == INT else None,
+            )
         return self.global_value(name, node)
 
     def global_value(self, name: str, node) -> Val:
@@ -971,6 +1345,9 @@ class FunctionTranslator:
         return self.object_value(obj, name, node)
 
     def object_value(self, obj, name: str, node) -> Val:
+        if isinstance(obj, (int, np.integer)) and not isinstance(obj, (bool, np.bool_)):
+            if not INT64_MIN <= int(obj) <= INT64_MAX:
+                self.fail(node, f"{name!r} is the integer {int(obj)}, which does not fit Numba's int64")
         if isinstance(obj, (bool, int, float, np.bool_, np.integer, np.floating)):
             return literal(obj)
         if isinstance(obj, pytypes.ModuleType):
@@ -985,6 +1362,8 @@ class FunctionTranslator:
         if builtin is not None:
             return Val(type=Builtin(builtin))
         if isinstance(obj, tuple) and obj and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in obj):
+            if any(isinstance(v, int) and not INT64_MIN <= v <= INT64_MAX for v in obj):
+                self.fail(node, f"{name!r} holds an integer that does not fit Numba's int64")
             return Val(type=TupleType(name), const=obj)
         function = python_function(obj)
         if function is not None:
@@ -1039,6 +1418,8 @@ class FunctionTranslator:
             self.program.accessed.add(path)
             return Val(code, FLOAT, names=frozenset({holder}))
         if isinstance(value, (bool, int, np.integer, np.bool_)):
+            if not isinstance(value, (bool, np.bool_)) and not INT64_MIN <= int(value) <= INT64_MAX:
+                self.fail(node, f"field {attr!r} holds the integer {int(value)}, which does not fit Numba's int64")
             return literal(value)  # structure: folded into the code
         function = python_function(value)
         if function is not None:
@@ -1092,7 +1473,7 @@ class FunctionTranslator:
         if also_read:
             self.mark(t, False, node)
         code = f"{paren(Val(base.code, prec=_pointer_prec(base.code)), PRIMARY)}[{offset.code}]"
-        return Val(code, t.dtype, names=base.names | offset.names, pure=offset.pure)
+        return Val(code, t.dtype, names=base.names | offset.names, pure=offset.pure, bounds=self.element_bounds(t))
 
     def binop(self, op, a: Val, b: Val, node) -> Val:
         names = a.names | b.names
@@ -1105,20 +1486,9 @@ class FunctionTranslator:
             self.fail(node, f"the operator {op.__name__}")
         t = FLOAT if op is ast.Div else unify(a.type if a.type != BOOL else INT, b.type if b.type != BOOL else INT)
         if a.is_const and b.is_const:
-            try:
-                value = {
-                    ast.Add: lambda x, y: x + y,
-                    ast.Sub: lambda x, y: x - y,
-                    ast.Mult: lambda x, y: x * y,
-                    ast.Div: lambda x, y: x / y,
-                    ast.FloorDiv: lambda x, y: x // y,
-                    ast.Mod: lambda x, y: x % y,
-                }[op](a.const, b.const)
-                if t == FLOAT and op in (ast.FloorDiv, ast.Mod):
-                    raise ZeroDivisionError  # float // and % are refused below
-                return literal(float(value) if t == FLOAT else int(value))
-            except ZeroDivisionError:
-                pass
+            folded = self.fold(op, t, a, b, node)
+            if folded is not None:
+                return folded
         if t == INT:  # integer identities (exact): x + 0, 0 + x, x * 1, 1 * x, x * 0 of a pure x
             if op is ast.Add and a.is_const and a.const == 0:
                 return b
@@ -1134,20 +1504,14 @@ class FunctionTranslator:
                 return b
         if t == FLOAT and op in (ast.FloorDiv, ast.Mod):
             self.fail(node, "// and % of floats cannot be translated")
-        nonneg = a.nonneg and b.nonneg and op in (ast.Add, ast.Mult, ast.FloorDiv, ast.Mod)
         if op in (ast.FloorDiv, ast.Mod):
-            if a.nonneg and b.nonneg:
-                sym = "/" if op is ast.FloorDiv else "%"
-                return Val(f"{paren(a, MUL)} {sym} {paren(b, MUL + 1)}", INT, MUL, names=names, pure=pure, nonneg=True)
-            helper = "floordiv" if op is ast.FloorDiv else "mod"
-            self.program.helpers.add(helper)
-            return Val(
-                f"{self.program.prefix}_{helper}({a.code}, {b.code})",
-                INT,
-                names=names,
-                pure=pure,
-                nonneg=op is ast.Mod and b.is_const and b.const > 0,
-            )
+            return self.division(op, a, b, names, pure, node)
+        if t == INT and self.overflows(op, a, b):  # Numba's int64 wraps where C's long would overflow
+            helper = {ast.Add: "wrapping_add", ast.Sub: "wrapping_sub", ast.Mult: "wrapping_mul"}[op]
+            self.program.use_helper(helper)
+            return Val(f"{self.program.prefix}_{helper}({a.code}, {b.code})", INT, names=names, pure=pure)
+        nonneg = a.nonneg and b.nonneg and op in (ast.Add, ast.Mult)
+        bounds = interval_arithmetic(op, bounds_of(a), bounds_of(b)) if t == INT else None
         sym = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}[op]
         prec = ADD if op in (ast.Add, ast.Sub) else MUL
         left = paren(a, prec)
@@ -1155,11 +1519,80 @@ class FunctionTranslator:
             left = f"(double){paren(a, UNARY)}"
         # integer addition is associative (no rounding), so a + (b + c) needs no parentheses
         right = paren(b, prec if (t == INT and op is ast.Add and b.type != FLOAT) else prec + 1)
-        val = Val(f"{left} {sym} {right}", t, prec, names=names, pure=pure, nonneg=nonneg)
+        val = Val(f"{left} {sym} {right}", t, prec, names=names, pure=pure, nonneg=nonneg, bounds=bounds)
         if self.program.count and t == FLOAT:
             counter = {"+": "add", "-": "add", "*": "mul", "/": "div"}[sym]
             val = Val(f"(++{self.program.prefix}_op_counts.{counter}, {val.code})", t, names=names, pure=pure)
         return val
+
+    def fold(self, op, t: str, a: Val, b: Val, node) -> Val | None:
+        """``a op b`` of two constants as the compiled law computes it, or None (a division by zero,
+        left to run time). Integers wrap as Numba's int64 do, except where both are constants of the
+        source: CPython folds those itself, exactly, and Numba sees the result."""
+        x, y = a.const, b.const
+        if t == FLOAT:
+            if op in (ast.FloorDiv, ast.Mod):
+                return None  # float // and % are refused
+            if op is ast.Div and not isinstance(x, float) and not isinstance(y, float):
+                x, y = float(x), float(y)  # Numba divides the integers as doubles
+            try:
+                value = {ast.Add: x + y, ast.Sub: x - y, ast.Mult: x * y}[op] if op is not ast.Div else x / y
+            except ZeroDivisionError:
+                return None
+            return literal(float(value))
+        x, y = int(x), int(y)
+        if op in (ast.FloorDiv, ast.Mod) and y == 0:
+            return None
+        exact = {
+            ast.Add: lambda: x + y,
+            ast.Sub: lambda: x - y,
+            ast.Mult: lambda: x * y,
+            ast.FloorDiv: lambda: 0 if (x, y) == (INT64_MIN, -1) else x // y,  # Numba's int64 division
+            ast.Mod: lambda: x % y,
+        }[op]()
+        source = a.source_constant and b.source_constant
+        if source and not INT64_MIN <= exact <= INT64_MAX:
+            self.fail(node, f"constant arithmetic that Python folds to {exact}, which does not fit Numba's int64")
+        return dataclasses.replace(literal(wrap_int64(exact)), source_constant=source)
+
+    def overflows(self, op, a: Val, b: Val) -> bool:
+        """Whether the integer ``a op b`` (``+ - *``) may leave int64."""
+        if op not in (ast.Add, ast.Sub, ast.Mult) or FLOAT in (a.type, b.type):
+            return False
+        return not fits_int64(interval_arithmetic(op, bounds_of(a), bounds_of(b)))
+
+    def division(self, op, a: Val, b: Val, names, pure, node) -> Val:
+        """Integer ``//`` and ``%`` with Python's signs; a divisor that may be zero is refused (the
+        kernel raises ZeroDivisionError, C has no such thing), INT64_MIN by -1 is Numba's 0."""
+        divisor, dividend = bounds_of(b), bounds_of(a)
+        symbol = "//" if op is ast.FloorDiv else "%"
+        if not is_empty(divisor) and divisor[0] <= 0 <= divisor[1]:
+            self.fail(
+                node,
+                f"integer {symbol} by a value that may be zero (between {divisor[0]} and {divisor[1]}): "
+                "the compiled law raises ZeroDivisionError there, which C cannot",
+            )
+        bounds = (
+            FULL
+            if dividend[0] == INT64_MIN and divisor[0] <= -1 <= divisor[1]
+            else interval_arithmetic(op, dividend, divisor)
+        )
+        if a.nonneg and b.nonneg:
+            sym = "/" if op is ast.FloorDiv else "%"
+            code = f"{paren(a, MUL)} {sym} {paren(b, MUL + 1)}"
+            return Val(code, INT, MUL, names=names, pure=pure, nonneg=True, bounds=bounds)
+        helper = "floordiv" if op is ast.FloorDiv else "mod"
+        if dividend[0] == INT64_MIN and divisor[0] <= -1 <= divisor[1]:
+            helper += "_int64"  # INT64_MIN / -1 overflows in C
+        self.program.use_helper(helper)
+        return Val(
+            f"{self.program.prefix}_{helper}({a.code}, {b.code})",
+            INT,
+            names=names,
+            pure=pure,
+            nonneg=op is ast.Mod and b.is_const and b.const > 0,
+            bounds=bounds,
+        )
 
     def unary(self, node: ast.UnaryOp, test) -> Val:
         if isinstance(node.op, ast.Not):
@@ -1167,16 +1600,37 @@ class FunctionTranslator:
             if v.is_const:
                 return literal(not v.const)
             return Val(f"!{paren(v, UNARY)}", BOOL, UNARY, names=v.names, pure=v.pure)
+        if (
+            isinstance(node.op, ast.USub)
+            and isinstance(node.operand, ast.Constant)
+            and type(node.operand.value) is int
+            and node.operand.value == -INT64_MIN
+        ):
+            return dataclasses.replace(literal(INT64_MIN), source_constant=True)  # CPython folds -9223372036854775808
         v = self.scalar(node.operand, "an operand")
         if isinstance(node.op, ast.UAdd):
             return v
         if isinstance(node.op, ast.USub):
             if v.is_const:
-                return literal(-v.const if v.type != BOOL else -int(v.const))
+                value = -v.const if v.type != BOOL else -int(v.const)
+                if v.type == FLOAT:
+                    return literal(value)
+                return dataclasses.replace(literal(wrap_int64(value)), source_constant=v.source_constant)
+            lo, hi = bounds_of(v)
+            if v.type != FLOAT and lo == INT64_MIN:  # -INT64_MIN overflows in C, wraps in Numba
+                self.program.use_helper("wrapping_neg")
+                return Val(f"{self.program.prefix}_wrapping_neg({v.code})", INT, names=v.names, pure=v.pure)
             inner = paren(v, UNARY)
             if inner.startswith("-"):
                 inner = f"({inner})"
-            return Val(f"-{inner}", v.type if v.type != BOOL else INT, UNARY, names=v.names, pure=v.pure)
+            return Val(
+                f"-{inner}",
+                v.type if v.type != BOOL else INT,
+                UNARY,
+                names=v.names,
+                pure=v.pure,
+                bounds=None if v.type == FLOAT else (-hi, -lo),
+            )
         self.fail(node, f"the operator {type(node.op).__name__}")
 
     def boolop(self, node: ast.BoolOp, test) -> Val:
@@ -1203,7 +1657,15 @@ class FunctionTranslator:
         if not is_and:  # -Wparentheses: && inside || gets its own parentheses
             parts = [f"({v.code})" if v.prec == AND else p for v, p in zip(kept, parts)]
         names = frozenset().union(*(v.names for v in kept))
-        return Val((" && " if is_and else " || ").join(parts), BOOL, prec, names=names, pure=all(v.pure for v in kept))
+        facts = sum((v.facts for v in kept), ()) if is_and else ()  # each operand of `and` holds
+        return Val(
+            (" && " if is_and else " || ").join(parts),
+            BOOL,
+            prec,
+            names=names,
+            pure=all(v.pure for v in kept),
+            facts=facts,
+        )
 
     def compare(self, node: ast.Compare) -> Val:
         symbols = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
@@ -1235,7 +1697,8 @@ class FunctionTranslator:
             if self.program.count and FLOAT in (a.type, b.type):
                 code = f"(++{self.program.prefix}_op_counts.compare, {code})"
                 prec = PRIMARY
-            parts.append(Val(code, BOOL, prec, names=a.names | b.names, pure=a.pure and b.pure))
+            facts = self.comparison_facts(sym, a, b)
+            parts.append(Val(code, BOOL, prec, names=a.names | b.names, pure=a.pure and b.pure, facts=facts))
         if not parts:
             return literal(True)
         if len(parts) == 1:
@@ -1246,7 +1709,33 @@ class FunctionTranslator:
             AND,
             names=frozenset().union(*(p.names for p in parts)),
             pure=all(p.pure for p in parts),
+            facts=sum((p.facts for p in parts), ()),
         )
+
+    def comparison_facts(self, sym: str, a: Val, b: Val) -> tuple:
+        """What ``a sym b`` says about an integer local on either side, where it holds."""
+        if a.type == FLOAT or b.type == FLOAT:
+            return ()
+        (a_lo, a_hi), (b_lo, b_hi) = bounds_of(a), bounds_of(b)
+        on_a = {
+            "<": (INT64_MIN, b_hi - 1),
+            "<=": (INT64_MIN, b_hi),
+            ">": (b_lo + 1, INT64_MAX),
+            ">=": (b_lo, INT64_MAX),
+            "==": (b_lo, b_hi),
+        }.get(sym)
+        on_b = {
+            "<": (a_lo + 1, INT64_MAX),
+            "<=": (a_lo, INT64_MAX),
+            ">": (INT64_MIN, a_hi - 1),
+            ">=": (INT64_MIN, a_hi),
+            "==": (a_lo, a_hi),
+        }.get(sym)
+        facts = []
+        for side, fact in ((a, on_a), (b, on_b)):
+            if fact is not None and side.code in self.local_bounds and side.names == frozenset({side.code}):
+                facts.append((side.code, *fact))
+        return tuple(facts)
 
     # -- calls ---------------------------------------------------------------------------------
     def call(self, node: ast.Call) -> Val:
@@ -1282,11 +1771,20 @@ class FunctionTranslator:
                 dtype = FLOAT if any(e.type == FLOAT for e in a.elements) else INT
                 t = ArrayType(dtype, (len(a.elements),), ("local", name))
                 self.local_arrays[name] = t
+                self.local_array_bounds[name] = _elements_hull(a.elements)
                 materialized.append(LocalArray(name, list(a.elements)))
                 args[k] = Val(name, t, names=frozenset({name}), offset=literal(0))
         if materialized:
             self.pending.extend(materialized)
-        spec = self.program.specialize(ref.function, ref.label, args, self.where(node))
+        arg_bounds = [
+            self.element_bounds(a.type)
+            if isinstance(a.type, ArrayType)
+            else bounds_of(a)
+            if a.type == INT and not a.is_const
+            else None
+            for a in args
+        ]
+        spec = self.program.specialize(ref.function, ref.label, args, self.where(node), arg_bounds=arg_bounds)
         if not spec.pure:
             self.spec.pure = False
         call_args, names = [], set()
@@ -1311,7 +1809,13 @@ class FunctionTranslator:
                 self.fail(node, f"an argument with side effects for the unused parameter {cname!r}")
         code = f"{spec.cname}({', '.join(call_args)})"
         names.add(spec.cname)  # so that a call removed as dead code leaves its function out
-        return Val(code, spec.return_type, names=frozenset(names), pure=spec.pure and all(a.pure for a in args))
+        return Val(
+            code,
+            spec.return_type,
+            names=frozenset(names),
+            pure=spec.pure and all(a.pure for a in args),
+            bounds=spec.return_bounds if spec.return_type == INT else None,
+        )
 
     def builtin(self, name: str, node: ast.Call) -> Val:
         prefix = self.program.prefix
@@ -1332,8 +1836,18 @@ class FunctionTranslator:
             if target == INT:
                 if v.type == FLOAT:
                     self.fail(node, f"{name} of a float")
+                lo, hi = bounds_of(v)
+                allowed = NUMBA_CAST_RANGES[name[6:]]
+                if not is_empty((lo, hi)) and not (allowed[0] <= lo and hi <= allowed[1]):
+                    self.fail(
+                        node,
+                        f"{name} of an integer that may be outside its range (between {lo} and {hi}): "
+                        "Numba would wrap it, the C keeps a long",
+                    )
                 # unsigned casts are how the laws tell Numba an index is non-negative
-                return Val(v.code, INT, v.prec, v.const, v.names, v.pure, nonneg=v.nonneg or "uint" in name)
+                return Val(
+                    v.code, INT, v.prec, v.const, v.names, v.pure, nonneg=v.nonneg or "uint" in name, bounds=(lo, hi)
+                )
             return self.cast_float(v)
         if name == "range":
             self.fail(node, "range(...) outside a for loop")
@@ -1350,11 +1864,16 @@ class FunctionTranslator:
                 self.fail(node, "abs takes one argument")
             v = args[0]
             if v.is_const:
-                return literal(abs(v.const))
+                return literal(abs(v.const) if v.type == FLOAT else wrap_int64(abs(int(v.const))))
             if v.type == FLOAT:
                 return Val(f"fabs({v.code})", FLOAT, names=v.names, pure=v.pure)
-            self.program.helpers.add("labs")
-            return Val(f"{prefix}_labs({v.code})", INT, names=v.names, pure=v.pure, nonneg=True)
+            lo, hi = bounds_of(v)
+            if lo == INT64_MIN:  # abs(INT64_MIN) overflows in C; Numba's is INT64_MIN
+                self.program.use_helper("wrapping_abs")
+                return Val(f"{prefix}_wrapping_abs({v.code})", INT, names=v.names, pure=v.pure)
+            self.program.use_helper("labs")
+            bounds = EMPTY if is_empty((lo, hi)) else (0 if lo <= 0 <= hi else min(abs(lo), abs(hi)), max(-lo, hi))
+            return Val(f"{prefix}_labs({v.code})", INT, names=v.names, pure=v.pure, nonneg=True, bounds=bounds)
         if name in ("min", "max"):
             if len(args) < 2:
                 self.fail(node, f"{name} of fewer than two numbers")
@@ -1365,13 +1884,14 @@ class FunctionTranslator:
                     acc = literal((min if name == "min" else max)(acc.const, v.const))
                     continue
                 helper = ("f" if t == FLOAT else "l") + name
-                self.program.helpers.add(helper)
+                self.program.use_helper(helper)
                 acc = Val(
                     f"{prefix}_{helper}({acc.code}, {v.code})",
                     t,
                     names=acc.names | v.names,
                     pure=acc.pure and v.pure,
                     nonneg=acc.nonneg and v.nonneg if name == "min" else acc.nonneg or v.nonneg,
+                    bounds=interval_arithmetic(name, bounds_of(acc), bounds_of(v)) if t == INT else None,
                 )
             return acc
         if name == "float":
@@ -1379,10 +1899,11 @@ class FunctionTranslator:
         if name == "int":
             v = args[0]
             if v.is_const:
-                return literal(int(v.const))
-            if v.type == FLOAT:  # C's conversion truncates toward zero, as Python's int() does
-                return Val(f"(long){paren(v, UNARY)}", INT, UNARY, names=v.names, pure=v.pure)
-            return Val(v.code, INT, v.prec, names=v.names, pure=v.pure, nonneg=v.nonneg)
+                return literal(float_to_int64(v.const) if isinstance(v.const, float) else int(v.const))
+            if v.type == FLOAT:  # truncation toward zero, as Python's int(); C's cast is undefined for NaN
+                self.program.use_helper("float_to_int")
+                return Val(f"{prefix}_float_to_int({v.code})", INT, names=v.names, pure=v.pure)
+            return Val(v.code, INT, v.prec, names=v.names, pure=v.pure, nonneg=v.nonneg, bounds=bounds_of(v))
         if name == "bool":
             v = args[0]
             if v.is_const:
@@ -1413,6 +1934,7 @@ class FunctionTranslator:
             spec.return_type = rtype
         else:
             spec.return_type = None
+        spec.return_bounds = self.return_bounds if spec.return_type == INT else None
         body = eliminate_dead_code(body)
         names = statement_names(body)
         spec.used = [i for i, (c, _, _) in enumerate(spec.params) if c in names]
@@ -1450,6 +1972,26 @@ class FunctionTranslator:
         if root[0] == "field":
             return root in self.program.mutable
         return False
+
+
+def _elements_hull(elements):
+    """The interval of a tuple's integer elements."""
+    out = EMPTY
+    for e in elements:
+        out = hull(out, bounds_of(e))
+    return out
+
+
+def _identifiers(node):
+    """The names a node brings into the C: variables, attributes (fields), parameters, functions."""
+    if isinstance(node, ast.Name):
+        yield node.id
+    elif isinstance(node, ast.Attribute):
+        yield node.attr
+    elif isinstance(node, ast.arg):
+        yield node.arg
+    elif isinstance(node, ast.FunctionDef):
+        yield node.name
 
 
 def _declared_at_first_assignment(body) -> set:
@@ -1754,24 +2296,33 @@ def _emit_if(s: If, depth, inline_decl, decl_of, first) -> list:
     return out
 
 
-def c_function(function, arg_types: list[str], name: str, prefix: str = "fz") -> str:
+def c_function(function, arg_types: list[str], name: str, prefix: str = "fz", bounds=None) -> str:
     """A self-contained C99 file defining ``name``: ``function`` translated for scalar arguments of
     ``arg_types`` (``"float"``, ``"int"``, ``"bool"``), with external linkage, and everything it
     calls. For functions that take numbers and return one (or nothing); the laws themselves are
-    exported with their data by :mod:`fuzzyftc.export.c_code`."""
-    program = Program(prefix, set())
+    exported with their data by :mod:`fuzzyftc.export.c_code`. ``bounds`` may give, per argument,
+    the interval ``(lo, hi)`` an integer argument lies in (None: any int64)."""
     params = inspect.signature(function).parameters
     args = [Val(c_name(p), t, names=frozenset({c_name(p)})) for p, t in zip(params, arg_types)]
-    entry = program.specialize(function, label_of(function), args, function.__qualname__, entry_name=name)
+    arg_bounds = [(b or FULL) if t == INT else None for t, b in zip(arg_types, bounds or [None] * len(args))]
+
+    def translate_once(mutable, param_bounds):
+        program = Program(prefix, mutable, param_bounds=param_bounds)
+        entry = program.specialize(
+            function, label_of(function), args, function.__qualname__, entry_name=name, arg_bounds=arg_bounds
+        )
+        return program, entry
+
+    program, entry = translate_settled(translate_once)
     if entry.uses_P or entry.uses_S:
         raise TranslationError(f"{function.__qualname__}: reads data structures; export it with its scenario")
     rtype = C_SCALAR[entry.return_type] if entry.return_type else "void"
     declared = [f"{C_SCALAR[t]} {c}" for k, (c, t, _) in enumerate(entry.params)]
     unused = [entry.params[k][0] for k in range(len(entry.params)) if k not in entry.used]
     helpers = helper_sources(prefix)
-    parts = ["#include <math.h>", ""] + [helpers[h] + "\n" for h in sorted(program.helpers)]
+    parts = [helpers[h] + "\n" for h in helper_order(program.helpers)]
     for cname, (dtype, values) in sorted(program.tables.items()):
-        items = ", ".join(float_literal(float(v)) if dtype == FLOAT else str(int(v)) for v in values)
+        items = ", ".join(float_literal(float(v)) if dtype == FLOAT else int_literal(int(v)) for v in values)
         parts.append(f"static const {C_SCALAR[dtype]} {cname}[{len(values)}] = {{{items}}};\n")
     for spec in program.reachable(entry):
         if spec is not entry:
@@ -1779,4 +2330,6 @@ def c_function(function, arg_types: list[str], name: str, prefix: str = "fz") ->
     parts.append(
         emit_function(entry, prefix, signature=f"{rtype} {name}({', '.join(declared) or 'void'})", void_params=unused)
     )
-    return "\n".join(parts) + "\n"
+    if needs_64_bit_long("\n".join(parts), program.helpers):
+        parts.insert(0, LONG_CHECK.format(prefix=prefix) + "\n")
+    return "\n".join(["#include <math.h>", "", *parts]) + "\n"

@@ -12,15 +12,18 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import signal
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from ..controllers import Controller, get_controller
 from ..controllers.base import is_builtin
@@ -319,15 +322,35 @@ def run_compiled(
         compiled.controller_data = controller.pack(scenario.controller, scenario, plant)
     compiled.runs += 1
     data = compiled.controller_data
-    n_valid = int(
-        kernel(plant.compiled_dynamics, evaluate, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status)
-    )
+    try:
+        n_valid = int(
+            kernel(
+                plant.compiled_dynamics, evaluate, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status
+            )
+        )
+    except NumbaError as exc:
+        if is_builtin(controller):
+            raise
+        from ..scenarios import ScenarioError
+
+        raise ScenarioError(compile_failure(controller, exc)) from None
     if log_every:
         finals = _final_states(compiled, final_states)
         outcome = OUTCOMES[int(status[OUTCOME])]
         failure = _plant_error(compiled, status) if outcome == "plant_error" else None
         return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome, failure)
     return summarise(compiled, n_valid, outputs, inputs, final_states, status)
+
+
+def compile_failure(controller: Controller, exc: Exception) -> str:
+    """One line for a user's controller that Numba cannot compile: the first line of Numba's
+    message that says what (its colours removed) and the place in the user's file."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    lines = [line.strip() for line in text.splitlines()]
+    reason = next((line for line in lines if line and not line.startswith("Failed in")), type(exc).__name__)
+    place = re.search(r'File "([^"]+)", line (\d+)', text)
+    where = f" ({Path(place.group(1)).name}, line {place.group(2)})" if place else ""
+    return f"controller {controller.kind!r}: Numba cannot compile its law: {reason}{where}"
 
 
 def summarise(compiled: CompiledScenario, n_valid: int, outputs, inputs, final_states, status) -> RunSummary:
@@ -510,17 +533,21 @@ def simulate(
         expressions = "available"  # type: ignore[assignment]  # one run: never wait for the compiler
     if threading.current_thread() is not threading.main_thread():
         return run_compiled(compiled, 1, control, expressions)
-    results = []
+    results: list = []
+    failures: list = []
 
     def work():
         _block_interrupts_in_this_thread()
-        results.append(run_compiled(compiled, 1, control, expressions))
+        try:
+            results.append(run_compiled(compiled, 1, control, expressions))
+        except BaseException as exc:  # raised again in the caller's thread, as if run there
+            failures.append(exc)
 
     thread = threading.Thread(target=work, daemon=True)
     thread.start()
     _wait_interruptibly(thread, [control])
-    if not results:
-        raise RuntimeError("the run ended without a result (see the error printed above)")
+    if failures:
+        raise failures[0]
     return results[0]
 
 
