@@ -14,7 +14,12 @@
 - refusals: a law with an untranslatable construct gets one line naming the function, its file
   and line, and exit 2 from the command line;
 - where C and Python differ (``%``, ``//``, ``min``, ``max`` with NaN, ``int()``), the translated
-  code computes what Python computes.
+  code computes what Python computes;
+- hostile users (issue 21, ``hostile_controllers.py``): names that try to close their comment
+  compile to no injected code; integers that overflow wrap as Numba's int64 do, under
+  AddressSanitizer and UBSan, or are refused; the output folder is all or nothing and under the
+  memory limit; a step beyond the footprint limit is refused; a non-finite measurement gives NaN
+  and leaves the state; a user's own controller exports and follows the kernel in closed loop.
 """
 
 import ctypes
@@ -27,6 +32,7 @@ import sys
 from pathlib import Path
 from typing import Literal, NamedTuple
 
+import numba
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -444,3 +450,315 @@ def test_export_benchmarks_run_quick(tmp_path, monkeypatch):
     assert rows["daffttc, 81 rules"]["state_bytes"] < rows["daffttc, 625 rules"]["state_bytes"]
     closed = json.loads((tmp_path / "export_c_closed_loop_quick.json").read_text())
     assert len(closed["rows"]) == 18 and closed["largest"] <= TOLERANCE  # 1 s: within the default SMC's horizon
+
+
+# ---------------------------------------------------------------------------------------------
+# hostile users (issue 21): controllers that try to break the C, outputs that must not half-exist
+# ---------------------------------------------------------------------------------------------
+
+HOSTILE = Path(__file__).with_name("hostile_controllers.py").resolve()  # loaded as --module loads it
+EXAMPLE_CONTROLLER = (Path(__file__).parent.parent / "examples" / "custom_controller.py").resolve()
+SANITIZED = [*STRICT, "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
+
+
+@pytest.fixture(scope="module")
+def hostile():
+    """The hostile module, imported once and the same way `--module` imports it."""
+    from fuzzyftc.modules import import_user_module
+
+    return import_user_module(str(HOSTILE))
+
+
+def export(*args):
+    return runner.invoke(app, ["export-c", *map(str, args)])
+
+
+def one_line(res, code=EXIT_BAD_INPUT):
+    assert res.exit_code == code, res.output
+    lines = [line for line in res.output.strip().splitlines() if line]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in res.output, res.output
+    return lines[0]
+
+
+def replay_with_sanitizers(folder: Path):
+    """Build the exported controller and replay program with AddressSanitizer and UBSan (any report
+    aborts the program) and replay the recorded trajectory."""
+    program = compile_c([folder / "fz_controller.c", folder / "fz_replay.c"], folder.parent / "replay-asan", SANITIZED)
+    return subprocess.run([str(program), str(folder / "fz_trajectory.csv")], capture_output=True, text=True)
+
+
+def test_user_strings_cannot_inject_c_or_break_werror(hostile, tmp_path):
+    # every string of the controller and the plant tries to close its comment and define
+    # fz_injected_<where>, or to break -Werror (/* in a comment, a trigraph, a NUL, a newline)
+    out = tmp_path / "c"
+    res = export("paper-case1", "--module", HOSTILE, "--out", out, "--set", "controller.kind=hostile-names",
+                 "--set", f"plant.name={json.dumps(hostile.HOSTILE_PLANT.name)}",
+                 "--set", f"name={json.dumps(hostile.hostile('name'))}", "--set", "sim.T=0.5")
+    assert res.exit_code == 0, res.output
+    header, source = (out / "fz_controller.h").read_text(), (out / "fz_controller.c").read_text()
+    for where in ("name", "description", "config", "plant", "state", "input", "block", "field", "scalar"):
+        assert f"fz_injected_{where}" in header + source, where  # the strings are there, as text
+    assert "*/ int" not in header + source and "??/" not in header + source
+    objects = compile_c([out / "fz_controller.c"], tmp_path / "controller.o", ["-c", *STRICT])
+    symbols = subprocess.run(["nm", str(objects)], capture_output=True, text=True, check=True).stdout
+    assert "fz_step" in symbols and "injected" not in symbols
+    preprocessed = subprocess.run(["cc", "-std=c99", "-E", str(out / "fz_controller.c")], capture_output=True,
+                                  text=True, check=True).stdout  # the comments removed: only code is left
+    assert "fz_injected" not in preprocessed and "fz_step" in preprocessed
+    assert len((out / "fz_trajectory.csv").read_text().splitlines()) == 52  # a header of one line, 51 samples
+    done = replay_with_sanitizers(out)
+    assert done.returncode == 0 and "51 samples replayed" in done.stdout, done.stdout + done.stderr
+
+
+def test_hostile_integer_arithmetic_compiles_under_sanitizers_and_matches_numba_in_closed_loop(hostile, tmp_path):
+    # a wrapping generator in an int64 state array, abs and - of INT64_MIN, INT64_MIN // -1, int()
+    # of floats beyond int64, a constant field whose product wraps: before, abs(INT64_MIN) folded to
+    # 9223372036854775808 (no C type holds it: -Werror stopped the build) and the generator's
+    # overflow was undefined behaviour (UBSan: "signed integer overflow")
+    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "hostile-integers", "sim.T": 3.0})
+    files = export_c(sc, tmp_path / "c")
+    source = files.source.read_text()
+    assert "fz_wrapping_mul(S->controller.seed[0], 6364136223846793005)" in source
+    integers = [int(d) for d in re.findall(r"(?<![\w.])\d+(?![\w.])", source)]  # not in floats
+    assert max(integers) == 2**63 - 1 and "(-9223372036854775807 - 1)" in source  # no constant beyond int64
+    assert "typedef char fz_long_has_64_bits" in source  # a 32-bit long cannot build it
+    done = replay_with_sanitizers(files.folder)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "301 samples replayed: max |u - u_recorded| / max(1, |u_recorded|) = 0 at sample 0 " in done.stdout
+    check = closed_loop_check(sc, tmp_path / "check")
+    assert check.samples == 301 and check.max_difference == 0.0
+
+
+def lcg(k):
+    return k * 6364136223846793005 + 1442695040888963407
+
+
+def int64_extremes(k):
+    smallest = -9223372036854775807 - 1
+    return abs(smallest) + (-smallest) // 7 + smallest // -1 + smallest % -1 + abs(k) // 3 - (-k) % 5
+
+
+def float_to_int(x):
+    return int(x * 1e30) * 3 + int(x)
+
+
+def counted(n):
+    k = 0
+    while k < 10:
+        k += 1
+    total = 0
+    for i in range(12):
+        total += i * 3
+    return k * 1000000000000 + total + n // 7
+
+
+def test_translated_integers_wrap_as_numba_int64_under_sanitizers(tmp_path):
+    cases = {
+        lcg: ("long", "long", [0, 1, 12345, -7, 2**62, -(2**63), 2**63 - 1]),
+        int64_extremes: ("long", "long", [0, 5, -5, 2**63 - 1, -(2**63)]),
+        float_to_int: ("long", "double", [0.0, 1e-40, -2.5, 3.7, 1e300, -1e300, math.inf, math.nan]),
+        counted: ("long", "long", [0, 3, -3, 2**62]),
+    }
+    objects, calls = [], []
+    for f, (result, argument, inputs) in cases.items():
+        source = tmp_path / f"{f.__name__}.c"
+        source.write_text(c_function(f, ["float" if argument == "double" else "int"], f.__name__))
+        objects.append(source)
+        calls += [f'    printf("%ld\\n", {f.__name__}({x!r}{"L" if argument == "long" else ""}));'.replace(
+            "-9223372036854775808L", "(-9223372036854775807L - 1)").replace("inf", "INFINITY").replace("nan", "NAN")
+            for x in inputs]
+    declarations = "".join(f"{r} {f.__name__}({a});\n" for f, (r, a, _) in cases.items())
+    main = tmp_path / "main.c"
+    main.write_text(f"#include <math.h>\n#include <stdio.h>\n{declarations}int main(void)\n{{\n"
+                    + "\n".join(calls) + "\n    return 0;\n}\n")
+    program = compile_c([main, *objects], tmp_path / "integers", SANITIZED)
+    done = subprocess.run([str(program)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    expected = [numba.njit(f)(x) for f, (_, _, inputs) in cases.items() for x in inputs]
+    assert [int(line) for line in done.stdout.split()] == expected
+    assert "fz_wrapping" not in (tmp_path / "counted.c").read_text()  # bounded loops: plain C, the same numbers
+
+
+def uint_of_any(k):
+    return numba.uint64(k)
+
+
+def divides_by_a_loop_variable(k):
+    s = 0
+    for i in range(3):
+        s += k // (i - 1)
+    return s
+
+
+def constant_beyond_int64():
+    return 4611686018427387904 * 2
+
+
+def non_ascii(θ):
+    return θ * 2.0
+
+
+def prefix_local(x):
+    fz_half = x * 0.5
+    return fz_half
+
+
+@pytest.mark.parametrize("function, types, message", [
+    (uint_of_any, ["int"], "numba.uint64 of an integer that may be outside its range"),
+    (divides_by_a_loop_variable, ["int"], "integer // by a value that may be zero (between -1 and 1)"),
+    (constant_beyond_int64, [], "constant arithmetic that Python folds to 9223372036854775808"),
+    (non_ascii, ["float"], "the name 'θ' is not ASCII"),
+    (prefix_local, ["float"], "the local name 'fz_half' starts with the prefix of the C names"),
+])
+def test_translator_refuses_integers_and_names_c_cannot_keep(function, types, message):
+    with pytest.raises(TranslationError) as info:
+        c_function(function, types, "f")
+    assert "\n" not in str(info.value) and message in str(info.value), str(info.value)
+    assert f"{function.__qualname__} (test_export_c.py:" in str(info.value)
+
+
+def test_writing_into_a_narrow_integer_array_is_refused():
+    class Narrow(NamedTuple):
+        counts: np.ndarray
+
+    def counting_law(data, stage, h, t, z, uf, yd, states, rates, u, plant):
+        data.counts[0] = data.counts[0] + 1
+        u[0] = 0.0
+
+    controller = toy_controller("toy-narrow", counting_law)
+    controller.pack = lambda config, scenario, plant: Narrow(np.zeros(1, np.int32))
+    sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "toy-narrow", "sim.T": 1.0})
+    with pytest.raises(ExportError, match=r"writing into an array of int32 \(the C array is long; make it int64\)"):
+        generate(sc)
+
+
+def test_a_step_beyond_the_footprint_limit_is_refused_with_its_size(tmp_path):
+    centers = json.dumps([list(np.linspace(-3.5, 3.5, 30))] * 4)  # 30 sets on 4 inputs: 810,000 rules
+    res = export("paper-case1", "--out", tmp_path / "c", "--set", f"fuzzy.centers={centers}",
+                 "--set", f"fuzzy.widths={json.dumps([[0.3] * 30] * 4)}", "--set", "sim.T=0.1")
+    line = one_line(res)
+    assert re.search(r"cannot be exported to C: its step would hold [0-9.]+ MiB \([0-9,]+ bytes of state, "
+                     r"[0-9,]+ of parameters\), above the limit of 16 MiB \(fuzzyftc.limits.MAX_EXPORT_BYTES\)", line)
+    assert not (tmp_path / "c").exists()
+
+
+def export_into(out, kind="daffttc", *extra):
+    return export("paper-case1", "--out", out, "--set", f"controller.kind={kind}", "--set", "sim.T=0.3", *extra)
+
+
+@pytest.mark.parametrize("case", ["a file", "a symbolic link to a folder", "a folder of other files"])
+def test_export_refuses_an_out_it_cannot_own(tmp_path, case):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "notes.txt").write_text("mine")
+    out = tmp_path / "out"
+    if case == "a file":
+        out.write_text("a file")
+    elif case == "a symbolic link to a folder":
+        out.symlink_to(elsewhere, target_is_directory=True)
+    else:
+        out = elsewhere
+    line = one_line(export_into(out))
+    assert {"a file": "exists and is not a folder", "a symbolic link to a folder": "is a symbolic link",
+            "a folder of other files": "holds files fuzzyftc did not write"}[case] in line
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["notes.txt"]
+    assert (elsewhere / "notes.txt").read_text() == "mine"
+
+
+def test_export_never_writes_through_a_symlink_in_its_folder(tmp_path):
+    out = tmp_path / "c"
+    assert export_into(out).exit_code == 0
+    victim = tmp_path / "victim.c"
+    victim.write_text("int precious;\n")
+    (out / "fz_controller.c").unlink()
+    (out / "fz_controller.c").symlink_to(victim)
+    assert export_into(out).exit_code == 0
+    assert victim.read_text() == "int precious;\n"
+    assert not (out / "fz_controller.c").is_symlink() and "fz_step" in (out / "fz_controller.c").read_text()
+
+
+def test_a_failed_or_interrupted_export_leaves_the_previous_one_whole(hostile, tmp_path, monkeypatch):
+    out = tmp_path / "c"
+    assert export_into(out, "pid").exit_code == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    # the translator accepts the law, Numba does not compile it: before, the new .h and .c were
+    # already written beside the old replay program and trajectory when the run failed
+    line = one_line(export_into(out, "python-helper", "--module", HOSTILE))
+    assert "controller 'python-helper': Numba cannot compile its law: NameError: name 'plain_python_gain'" in line
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    from fuzzyftc.export import files
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(files, "run_compiled", interrupted)
+    assert "keeps its previous contents" in one_line(export_into(out, "smc"), code=130)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]  # no staging folder left behind
+
+
+def test_export_honours_the_memory_limit_as_run_does(tmp_path, monkeypatch):
+    monkeypatch.setenv("FUZZYFTC_MEMORY_LIMIT", "2M")
+    args = ["--set", "sim.T=200", "--out"]  # 20,001 samples of the trajectory: 3.5 MB
+    run = one_line(runner.invoke(app, ["run", "paper-case1", *args, str(tmp_path / "run")]))
+    line = one_line(export("paper-case1", *args, tmp_path / "c"))
+    assert "FUZZYFTC_MEMORY_LIMIT" in line and "GiB" in line and "FUZZYFTC_MEMORY_LIMIT" in run
+    assert not (tmp_path / "c").exists()
+
+
+def test_export_prints_a_name_with_markup_as_written(tmp_path):
+    res = export("paper-case1", "--out", tmp_path / "c", "--set", 'name="[/x] [bold]b"', "--set", "sim.T=0.1")
+    assert res.exit_code == 0, res.output  # a Rich MarkupError traceback before
+    assert "controller of [/x] [bold]b as C99" in res.output
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_non_finite_measurement_gives_nan_and_leaves_the_state(kind, tmp_path):
+    # before, computed torque returned finite commands for a NaN measurement, and every kind took
+    # the NaN into its states (PID's integral, DAFFTTC's eps_hat and theta) for every later sample
+    sc = scenario_for(kind, "paper-case3", **{"sim.T": 1.0})
+    generated = generate(sc)
+    data, lib = load_step(build_library(generated, tmp_path), "fz")
+    step = lib.fz_step
+    step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+    kernel = run_compiled(compile_scenario(generated.scenario), 1)
+    u = np.zeros(2)
+
+    def call(z, t):
+        z = np.ascontiguousarray(z, dtype=float)
+        step(data.state.ctypes.data, int(data.params[0]), z.ctypes.data, t, u.ctypes.data)
+        return u.copy()
+
+    def recorded(k):  # the command the simulation computed, to the replay's tolerance (the fuzzy kinds' exp)
+        return np.all(np.abs(call(kernel.z[k], kernel.t[k]) - kernel.u[k]) <= 1e-9 * np.maximum(1, np.abs(kernel.u[k])))
+
+    for k in range(50):  # the recorded commands, sample by sample
+        assert recorded(k)
+    state = data.state.copy()
+    for j in range(4):
+        for bad in (math.nan, math.inf, -math.inf):
+            z = kernel.z[50].copy()
+            z[j] = bad
+            assert np.isnan(call(z, kernel.t[50])).all(), (j, bad)
+            assert np.array_equal(data.state, state)  # the state is as it was
+    assert np.isnan(call(kernel.z[50], math.nan)).all() and np.array_equal(data.state, state)
+    for k in range(50, 60):  # and the step goes on as if the bad samples had not happened
+        assert recorded(k)
+
+
+@pytest.mark.parametrize("module, kind", [(HOSTILE, "damped-pd"), (EXAMPLE_CONTROLLER, "adaptive-smc")])
+def test_a_user_controller_exports_compiles_and_follows_the_simulation_in_closed_loop(module, kind, tmp_path):
+    # a controller of the user's (one of the tests', and the example's): exported through the command
+    # line with --module, compiled strictly and with the sanitizers, checked in closed loop
+    out = tmp_path / "c"
+    res = export("paper-case3", "--module", module, "--out", out, "--set", f"controller.kind={kind}",
+                 "--set", "sim.T=10", "--check")
+    assert res.exit_code == 0, res.output
+    text = res.output.replace("\n", " ")
+    assert re.search(r"replay: 1001 samples replayed: .* PASS", text)
+    closed = re.search(r"closed loop with the simulated plant, 1001 samples: max \|x_C - x\| = ([0-9.e+-]+), "
+                       r"max \|u_C - u\| = ([0-9.e+-]+), max \|u\^f_C - u\^f\| = ([0-9.e+-]+) .*: PASS", text)
+    assert closed and max(float(v) for v in closed.groups()) <= TOLERANCE
+    compile_c([out / "fz_controller.c"], tmp_path / "strict.o", ["-c", *STRICT])
+    done = replay_with_sanitizers(out)
+    assert done.returncode == 0 and "PASS" in done.stdout, done.stdout + done.stderr

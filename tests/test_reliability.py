@@ -6,7 +6,8 @@
    link is never written through, a bad --out is refused before simulating;
 3. work and memory are capped with messages; a compiled run honours Ctrl-C;
 4. every bad input is a one-line error (exit 2), and the expression compiler counts its stack;
-5. custom plants are checked at register_plant and load under private names;
+5. custom plants are checked at register_plant and load under private names; a user's law that
+   Numba cannot compile is one line;
 6. metrics are null where undefined;
 7. the README's test command installs what the tests need.
 """
@@ -252,6 +253,13 @@ def test_4_a_400_digit_integer_anywhere(tmp_path, key):
     assert len(res.output.strip().splitlines()) == 1 and len(res.output) < 400
 
 
+def test_4_a_name_with_rich_markup_is_printed_as_written(tmp_path):
+    """`[/x]` in the scenario's name was read as Rich markup: a MarkupError traceback after the run."""
+    res = invoke("run", "paper-case1", "--set", 'name="[/x] [bold]b"', "--set", "sim.T=0.1", "--out", tmp_path / "o")
+    assert res.exit_code == 0, res.output
+    assert "[/x] [bold]b: metrics" in res.output
+
+
 def test_4_arrays_nested_2000_deep(tmp_path):
     deep = "[" * 2000 + "1" + "]" * 2000
     path = tmp_path / "deep.toml"
@@ -398,6 +406,51 @@ def test_5_every_command_reports_a_module_that_exits_or_raises_in_one_line(tmp_p
     raises = tmp_path / "raises.py"
     raises.write_text("raise RuntimeError('no plant today\\nsecond line')\n")
     one_line_error(invoke(*command, "--module", raises, "--out", tmp_path / "o"), "RuntimeError: no plant today")
+
+
+UNCOMPILABLE_CONTROLLER = '''
+from typing import Literal, NamedTuple
+import numpy as np
+from fuzzyftc.controllers import Controller, ControllerConfig, register_controller
+
+class TypoConfig(ControllerConfig):
+    kind: Literal["typo"] = "typo"
+
+class TypoData(NamedTuple):
+    gain: np.ndarray
+
+class Typo(Controller):
+    kind = "typo"
+    Config = TypoConfig
+    Data = TypoData
+    def pack(self, config, scenario, plant):
+        return TypoData(np.ones(plant.q))
+    @staticmethod
+    def output(data, stage, h, t, z, uf, yd, states, rates, u, plant):
+        u[0] = data.gain.no_such_attribute
+    @staticmethod
+    def advance(data, weights, states):
+        pass
+    @staticmethod
+    def log(data, states, out):
+        pass
+
+register_controller(Typo(), replace=True)
+'''
+
+
+@pytest.mark.parametrize("metrics_only", [False, True])
+def test_5_a_controller_numba_cannot_compile_is_one_line(tmp_path, metrics_only):
+    """Numba's typing error in a user's law was a traceback from the run's thread, then a
+    RuntimeError traceback (exit 1): one line naming the controller, what and where, exit 2."""
+    module = tmp_path / "typo_law.py"
+    module.write_text(UNCOMPILABLE_CONTROLLER)
+    out = tmp_path / "o"
+    res = invoke("run", "paper-case1", "--module", module, "--set", "controller.kind=typo", "--set", "sim.T=0.5",
+                 "--out", out, *(["--no-trajectory"] if metrics_only else []))
+    one_line_error(res, "controller 'typo': Numba cannot compile its law: Unknown attribute 'no_such_attribute'",
+                   "(typo_law.py, line 20)")
+    assert len(res.output.strip().splitlines()) == 1 and not out.exists()
 
 # ---------------------------------------------------------------------------------------------
 # 6. metrics null where undefined

@@ -344,12 +344,17 @@ def run_compiled(
 
 def compile_failure(controller: Controller, exc: Exception) -> str:
     """One line for a user's controller that Numba cannot compile: the first line of Numba's
-    message that says what (its colours removed) and the place in the user's file."""
+    message that says what (its colours removed) and the first place it names outside fuzzyftc."""
     text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
     lines = [line.strip() for line in text.splitlines()]
     reason = next((line for line in lines if line and not line.startswith("Failed in")), type(exc).__name__)
-    place = re.search(r'File "([^"]+)", line (\d+)', text)
-    where = f" ({Path(place.group(1)).name}, line {place.group(2)})" if place else ""
+    package = Path(__file__).resolve().parents[1]
+    places = [
+        (Path(file), line)
+        for file, line in re.findall(r'File "([^"]+)", line (\d+)', text)
+        if not Path(file).resolve().is_relative_to(package)
+    ]
+    where = f" ({places[0][0].name}, line {places[0][1]})" if places else ""
     return f"controller {controller.kind!r}: Numba cannot compile its law: {reason}{where}"
 
 
