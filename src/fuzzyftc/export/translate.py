@@ -72,7 +72,7 @@ PACKAGE = Path(__file__).resolve().parents[1]  # the fuzzyftc package folder
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 FULL = (INT64_MIN, INT64_MAX)  # nothing known
 EMPTY = (1, 0)  # no value at all: code that never runs for the exported data
-INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # what any C long holds
+INT32_MAX = 2**31 - 1  # what any C long holds
 
 
 @dataclass(frozen=True)
@@ -760,7 +760,7 @@ class FunctionTranslator:
             if self.widened:
                 seeded, seeded_bounds = dict(self.local_types), dict(self.local_bounds)
                 continue
-            unsettled = {c for c, seen in self.bounds_read.items() if seen - {self.local_bounds[c]}}
+            unsettled = {c for c, seen in self.bounds_read.items() if seen - {self.local_bounds.get(c, FULL)}}
             if not unsettled or passes >= max(self.local_trips.get(c, 1) for c in unsettled):
                 break
             seeded_bounds = dict(self.local_bounds)
@@ -1552,8 +1552,11 @@ class FunctionTranslator:
         }[op]()
         source = a.source_constant and b.source_constant
         if source and not INT64_MIN <= exact <= INT64_MAX:
-            self.fail(node, f"constant arithmetic that Python folds to {exact}, which does not fit Numba's int64")
+            self.beyond_int64(node, exact)
         return dataclasses.replace(literal(wrap_int64(exact)), source_constant=source)
+
+    def beyond_int64(self, node, value: int) -> NoReturn:
+        self.fail(node, f"constant arithmetic that Python folds to {value}, which does not fit Numba's int64")
 
     def overflows(self, op, a: Val, b: Val) -> bool:
         """Whether the integer ``a op b`` (``+ - *``) may leave int64."""
@@ -1615,6 +1618,8 @@ class FunctionTranslator:
                 value = -v.const if v.type != BOOL else -int(v.const)
                 if v.type == FLOAT:
                     return literal(value)
+                if v.source_constant and value > INT64_MAX:
+                    self.beyond_int64(node, value)
                 return dataclasses.replace(literal(wrap_int64(value)), source_constant=v.source_constant)
             lo, hi = bounds_of(v)
             if v.type != FLOAT and lo == INT64_MIN:  # -INT64_MIN overflows in C, wraps in Numba
