@@ -594,6 +594,10 @@ def constant_beyond_int64():
     return 4611686018427387904 * 2
 
 
+def negated_beyond_int64():
+    return -(-9223372036854775807 - 1)  # CPython folds it to 2**63 (a name would not be folded)
+
+
 def non_ascii(θ):
     return θ * 2.0
 
@@ -607,6 +611,7 @@ def prefix_local(x):
     (uint_of_any, ["int"], "numba.uint64 of an integer that may be outside its range"),
     (divides_by_a_loop_variable, ["int"], "integer // by a value that may be zero (between -1 and 1)"),
     (constant_beyond_int64, [], "constant arithmetic that Python folds to 9223372036854775808"),
+    (negated_beyond_int64, [], "constant arithmetic that Python folds to 9223372036854775808"),
     (non_ascii, ["float"], "the name 'θ' is not ASCII"),
     (prefix_local, ["float"], "the local name 'fz_half' starts with the prefix of the C names"),
 ])

@@ -1083,8 +1083,8 @@ class FunctionTranslator:
             self.bindings[name] = Val(cname, t, names=frozenset({cname}), offset=literal(0))
             return [LocalArray(cname, list(value.elements))]
         if isinstance(value.type, (StructRef, FunctionRef, Module, Builtin, TupleType)) or value.is_const:
-            if single:
-                self.bindings[name] = value
+            if single:  # a name, which CPython does not fold: no longer a constant of the source
+                self.bindings[name] = dataclasses.replace(value, source_constant=False)
                 return []
             if not value.is_const or isinstance(value.type, TupleType):
                 self.fail(node, f"{name!r} is assigned {_describe(value)} more than once")
