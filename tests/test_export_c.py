@@ -99,6 +99,15 @@ def test_smc_with_smooth_switching_reproduces_the_kernel_over_20_s(case, tmp_pat
     assert check.samples == 2001 and check.max_difference <= TOLERANCE
 
 
+def test_pid_with_the_measured_derivative_reproduces_the_kernel(tmp_path):
+    """controller.derivative = "measured" (the study's PID): the option folds into the C, which
+    follows the kernel bit for bit over the paper's 20 s with the actuator limit acting."""
+    sc = scenario_for("pid", "paper-case3", **{"controller.derivative": "measured", "actuator.limit": 50.0})
+    compile_strict(tmp_path, generate(sc))
+    check = closed_loop_check(sc, tmp_path / "check")
+    assert check.samples == 2001 and check.max_difference == 0.0
+
+
 def test_default_smc_loop_amplifies_one_ulp_after_the_tested_horizon():
     # 4 s: the kernel without fast-math (exact IEEE rounding) has the one ulp at 7e-4 after 3 s, 0.15 after 4 s
     sc = fuzzyftc.load_scenario("paper-case1", {"controller.kind": "smc", "sim.T": 4.0})
