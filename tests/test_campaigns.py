@@ -25,8 +25,9 @@ FUZZYFTC = [str(BIN / "fuzzyftc")]
 runner = CliRunner()
 
 # 2 bias magnitudes x 2 controllers (tables) x 2 divergence bounds x 100 replications = 800 runs of
-# 1.5 s; a random fault end that is before its start in about a quarter of the runs (an error row),
-# and a divergence bound of 0.7 on every state, which the velocities cross within 0.5 s (diverged rows).
+# 1.5 s; a random fault end, normal without clip bounds, that falls before its start in about 8 %
+# of the runs (an error row: a range whose ends are invalid is refused before any run), and a
+# divergence bound of 0.7 on every state, which the velocities cross within 0.5 s (diverged rows).
 CAMPAIGN = """
 [campaign]
 name = "test"
@@ -51,9 +52,9 @@ values = [1000.0, 0.7]
 
 [[campaign.random]]
 key = "faults.1.end"
-distribution = "uniform"
-low = 0.2
-high = 1.4
+distribution = "normal"
+mean = 1.0
+std = 0.35
 """
 RUNS = 800
 AXES = ["faults.0.value", "controller", "sim.divergence_bound", "faults.1.end"]
@@ -116,7 +117,7 @@ def test_rows_seeds_and_axis_columns(reference, tmp_path):
     expected_seeds = [int(c.spawn(2)[1].generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
     assert frame["seed"].tolist() == expected_seeds
     assert frame["seed"].nunique() == RUNS
-    ends = [np.random.default_rng(c.spawn(2)[0]).uniform(0.2, 1.4) for c in np.random.SeedSequence(2026).spawn(RUNS)]
+    ends = [np.random.default_rng(c.spawn(2)[0]).normal(1.0, 0.35) for c in np.random.SeedSequence(2026).spawn(RUNS)]
     assert np.array_equal(frame["faults.1.end"].to_numpy(), np.array(ends))
     # grid point major, first axis slowest, replications innermost
     point = frame["run"] // 100
@@ -126,7 +127,7 @@ def test_rows_seeds_and_axis_columns(reference, tmp_path):
     assert (frame["sim.divergence_bound"] == np.where(point % 2 == 0, 1000.0, 0.7)).all()
     # a fault end before its start is a row with the validation error, its metrics null
     invalid = frame["faults.1.end"] <= 0.5
-    assert 150 < invalid.sum() < 250
+    assert 30 < invalid.sum() < 100
     assert frame.loc[invalid, "error"].str.contains("faults\\[1\\]: end = .* must be after start = 0.5").all()
     assert frame.loc[invalid, "y1.rmse"].isna().all() and frame.loc[~invalid, "error"].isna().all()
     # the 0.7 bound: every valid run of it diverged, early; none of the others

@@ -253,6 +253,27 @@ def metrics_dict(
     }
 
 
+def available_metrics(scenario, numeric: bool = False) -> set[str]:
+    """The metric columns (``y1.rmse``, ``u1.energy``, ...) a run of ``scenario`` reports, known
+    from its plant, controller and faults without running it; ``numeric``: only those that are
+    numbers (not ``recovered``, a yes or no)."""
+    from .controllers import get_controller
+    from .plants import get_plant
+
+    plant = get_plant(scenario.plant.name)
+    controller = get_controller(scenario.controller.kind)
+    outputs, inputs = new_accumulators(plant.q)
+    finals = {name: np.zeros(plant.q) for name in controller.final_metrics}
+    m = metrics_dict(scenario, plant, outputs, inputs, 2, None, finals)
+    return {
+        f"{name}.{key}"
+        for group in ("outputs", "inputs")
+        for name, values in m[group].items()
+        for key, value in values.items()
+        if not (numeric and isinstance(value, bool))
+    }
+
+
 def peak(values: np.ndarray) -> float:
     """``max_k |v_k|`` over a window of samples; ``nan`` for an empty window."""
     return float(np.max(np.abs(values))) if values.size else math.nan

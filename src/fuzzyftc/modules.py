@@ -23,6 +23,34 @@ def private_name(path: Path) -> str:
     return f"fuzzyftc_user_module_{path.stem if path.stem.isidentifier() else 'file'}_{digest}"
 
 
+def module_file(spec: str) -> Path | None:
+    """The file ``spec`` is loaded from, found without running it: a ``.py`` file itself, or the
+    source the import system finds for a dotted name (whose parent packages it imports); None for
+    a module without a source file."""
+    if spec.endswith(".py"):
+        return Path(spec)
+    try:
+        found = importlib.util.find_spec(spec)
+    except (ImportError, ValueError):
+        return None
+    if found is None or not found.has_location or not found.origin:
+        return None
+    return Path(found.origin)
+
+
+def module_record(spec: str) -> dict[str, str | None]:
+    """What identifies a module's code: its name (a file's name without its folder, so that the
+    same file elsewhere is the same module) and the SHA-256 of its source (None if it has none).
+
+    Raises ``FileNotFoundError`` for a ``.py`` file that is not there."""
+    path = module_file(spec)
+    digest = None
+    if path is not None:
+        with open(path, "rb") as handle:
+            digest = hashlib.file_digest(handle, "sha256").hexdigest()
+    return {"module": Path(spec).name if spec.endswith(".py") else spec, "sha256": digest}
+
+
 def import_user_module(spec: str) -> ModuleType:
     """Import ``spec``, a ``.py`` file or a dotted module name; raises what the module raises
     (``FileNotFoundError`` for a file that is not there)."""

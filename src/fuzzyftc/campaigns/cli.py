@@ -1,7 +1,12 @@
 """``fuzzyftc campaign run | report | scenario``: the campaign commands (a Typer sub-app).
 
 Exit codes as for the other commands: 2 for bad input (a campaign file, a folder of another
-campaign, a run index out of range), 1 for a campaign that stopped on a failed chunk.
+campaign or in use by another process, a damaged manifest, a run index out of range, a
+``--module`` that is not the campaign's), 1 for a campaign that stopped on a failed chunk.
+
+Reading a folder never runs code from it: ``campaign scenario`` imports only the modules given
+with ``--module`` on its own command line, each checked first against the SHA-256 the campaign
+recorded.
 """
 
 from __future__ import annotations
@@ -98,6 +103,12 @@ def run_command(
         nonlocal task
         if progress.dashboard:
             console.print(f"Dask dashboard: {progress.dashboard} ({progress.workers} worker threads)", highlight=False)
+        for name, reason in (progress.rejected or {}).items():
+            errors.print(
+                f"[yellow]warning:[/] results/{escape(name)} does not verify: {escape(reason)}",
+                highlight=False,
+                soft_wrap=True,
+            )
         if progress.skipped_runs:
             console.print(f"resuming: {progress.skipped_runs:,} runs already done", highlight=False)
         if progress.versions_changed:
@@ -147,12 +158,15 @@ def report_command(
     out: Annotated[Path, typer.Argument(help="A campaign's results folder")],
 ):
     """Write DIR/report.html: metrics against each axis, heat maps, divergence, the worst runs."""
+    from ..scenarios import ScenarioError
     from .report import write_report
-    from .spec import CampaignError
+
+    def warn(line: str) -> None:
+        errors.print(f"[yellow]warning:[/] {escape(line)}", highlight=False, soft_wrap=True)
 
     try:
-        path = write_report(out)
-    except CampaignError as exc:
+        path = write_report(out, warn=warn)
+    except ScenarioError as exc:  # CampaignError, and a folder in use or unwritable
         fail(str(exc))
     console.print(f"report: {path}", highlight=False)
 
@@ -161,6 +175,15 @@ def report_command(
 def scenario_command(
     out: Annotated[Path, typer.Argument(help="A campaign's results folder")],
     run: Annotated[int, typer.Argument(help="The run index (the results' `run` column)")],
+    module: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--module",
+            "--plant-module",
+            help="The module or .py file the campaign registered its plants or controllers with (checked "
+            "against the SHA-256 its manifest recorded, then imported); nothing named by the folder is imported",
+        ),
+    ] = None,
 ):
     """Print run I's fully resolved scenario as TOML; `fuzzyftc run` reruns it to the same metrics."""
     from ..scenarios import ScenarioError, dump_scenario
@@ -170,8 +193,42 @@ def scenario_command(
 
     try:
         plan = plan_from_manifest(read_manifest(out))
-        import_modules_or_fail(plan.modules)
+        _check_modules(out, plan.module_records, module or [])
+    except (CampaignError, ScenarioError) as exc:
+        fail(str(exc))
+    import_modules_or_fail(module)
+    try:
         scenario = plan.scenario(plan.run_point(run))
     except (CampaignError, ScenarioError) as exc:
         fail(str(exc))
     sys.stdout.write(dump_scenario(scenario))
+
+
+def _check_modules(out: Path, records: list[dict], given: list[str]) -> None:
+    """Refuse, before importing anything, ``--module`` files that are not the code the campaign
+    recorded (by SHA-256), and a campaign's module that is not given: a folder names code, it
+    never runs it."""
+    from ..modules import module_record
+    from .spec import CampaignError
+
+    recorded = {r["sha256"]: r["module"] for r in records}
+    matched = set()
+    for spec in given:
+        try:
+            record = module_record(str(Path(spec).resolve()) if spec.endswith(".py") else spec)
+        except OSError as exc:
+            raise CampaignError(f"--module {spec}: cannot be read ({exc.strerror or exc})") from None
+        if records and record["sha256"] not in recorded:
+            names = ", ".join(f"{r['module']} (sha256 {str(r['sha256'])[:12]})" for r in records)
+            raise CampaignError(
+                f"--module {spec}: its SHA-256 {str(record['sha256'])[:12]} is not that of a module the campaign "
+                f"in {out} ran with ({names}): the file changed, or is another; refusing to import it"
+            )
+        matched.add(record["sha256"])
+    missing = [r for r in records if r["sha256"] not in matched]
+    if missing:
+        names = ", ".join(f"{r['module']} (sha256 {str(r['sha256'])[:12]})" for r in missing)
+        raise CampaignError(
+            f"{out}: the campaign registered its plants or controllers with {names}; fuzzyftc does not import "
+            "code a results folder names: give that file with --module (it is checked against the SHA-256 first)"
+        )

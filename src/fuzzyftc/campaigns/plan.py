@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import hashlib
-import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -35,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..scenarios.loader import ScenarioError, _read_source, apply_overrides, validate_scenario
-from .spec import CampaignError, CampaignSection, _scalar_kind, read_campaign
+from .spec import CampaignError, CampaignSection, _scalar_kind, digest, read_campaign
 
 
 @dataclass(frozen=True)
@@ -68,20 +66,40 @@ class CampaignPlan:
         Where the base came from (a preset name or a path), for messages.
     modules : tuple of str
         Modules or ``.py`` files that register plants or controllers, imported where runs are built.
+    module_records : list of dict, optional
+        What identifies each module's code (:func:`fuzzyftc.modules.module_record`: its name and the
+        SHA-256 of its source), part of the campaign's identity; default: read from ``modules``. A
+        plan rebuilt from a results folder has the records and no modules: nothing recorded in a
+        folder is imported.
     """
 
-    def __init__(self, spec: CampaignSection, base: dict, base_label: str, modules: tuple[str, ...] = ()):
+    def __init__(
+        self,
+        spec: CampaignSection,
+        base: dict,
+        base_label: str,
+        modules: tuple[str, ...] = (),
+        module_records: list[dict] | None = None,
+    ):
+        from ..modules import module_record
+
         self.spec = spec
         self.base = base
         self.base_label = base_label
         self.modules = tuple(modules)
+        if module_records is None:
+            try:
+                module_records = [module_record(m) for m in self.modules]
+            except OSError as exc:
+                raise CampaignError(f"--module {exc.filename}: cannot be read ({exc.strerror or exc})") from None
+        self.module_records = module_records
         self.grid_points = [axis.points() for axis in spec.grid]
         self.grid_columns = [axis.column_values() for axis in spec.grid]
         self.shape = tuple(len(p) for p in self.grid_points)
         self.n_points = math.prod(self.shape)
         self.n_runs = self.n_points * spec.replications
         self.n_chunks = -(-self.n_runs // spec.chunk)
-        self.hash = hashlib.sha256(json.dumps(self.identity(), sort_keys=True, default=str).encode()).hexdigest()
+        self.hash = digest(self.identity())
         self._shared = apply_overrides(copy.deepcopy(base), spec.set, f"{base_label} (campaign.set)")
 
     # a plan is the same plan wherever it is unpickled: the per-process caches key on its hash
@@ -92,8 +110,8 @@ class CampaignPlan:
         return isinstance(other, CampaignPlan) and other.hash == self.hash
 
     def identity(self) -> dict:
-        """Everything the results depend on; its SHA-256 is the campaign hash."""
-        return {"campaign": self.spec.model_dump(mode="json"), "base": self.base, "modules": list(self.modules)}
+        """Everything the results depend on (the modules' code included); its SHA-256 is the campaign hash."""
+        return {"campaign": self.spec.model_dump(mode="json"), "base": self.base, "modules": self.module_records}
 
     @property
     def axis_keys(self) -> list[str]:
@@ -165,22 +183,37 @@ class CampaignPlan:
 
     def check(self) -> None:
         """Validate the scenario at the first grid point, then each grid value in turn (the other
-        axes at their first values), so that a bad key or value is refused before any run; each
-        random axis is checked at one value (:meth:`RandomAxis.representative`), since a draw
-        that makes its run invalid is that run's error, not the campaign's. Raises
-        :class:`CampaignError` naming the axis."""
+        axes at their first values), then each random axis at its checked values
+        (:meth:`RandomAxis.checked_values`: both ends of a range, every choice), so that a bad key
+        or value is refused before any run; then the campaign's ``metric`` against the metrics
+        those runs report. Raises :class:`CampaignError` naming the axis."""
         first = {axis.key: points[0] for axis, points in zip(self.spec.grid, self.grid_points)}
         first.update({axis.key: axis.representative() for axis in self.spec.random})
-        self._check(first, "campaign")
+        scenarios = [self._check(first, "campaign")]
         for j, (axis, points) in enumerate(zip(self.spec.grid, self.grid_points)):
             for value in points[1:]:
-                self._check({**first, axis.key: value}, f"campaign.grid[{j}] ({axis.key} = {value!r})")
+                scenarios.append(
+                    self._check({**first, axis.key: value}, f"campaign.grid[{j}] ({axis.key} = {value!r})")
+                )
+        for j, draw in enumerate(self.spec.random):
+            for what, value in draw.checked_values()[1:]:
+                label = f"campaign.random[{j}] ({draw.key} = {value!r}, {what})"
+                scenarios.append(self._check({**first, draw.key: value}, label))
+        if self.spec.metric is not None:
+            from ..metrics import available_metrics
 
-    def _check(self, values: dict, label: str) -> None:
+            reported = set().union(*(available_metrics(scenario, numeric=True) for scenario in scenarios))
+            if self.spec.metric not in reported:
+                raise CampaignError(
+                    f"campaign.metric = {self.spec.metric!r}: not a metric these runs report; they report "
+                    f"{', '.join(sorted(reported))}"
+                )
+
+    def _check(self, values: dict, label: str):
         raw = copy.deepcopy(self._shared)
         try:
             apply_overrides(raw, copy.deepcopy(values), label)
-            validate_scenario(raw, label)
+            return validate_scenario(raw, label)
         except ScenarioError as exc:
             raise CampaignError(str(exc)) from None
 
@@ -214,9 +247,20 @@ def load_plan(path: str | Path, modules: tuple[str, ...] = ()) -> CampaignPlan:
 
 
 def plan_from_manifest(manifest: dict) -> CampaignPlan:
-    """The plan a results folder was made with (from its manifest)."""
+    """The plan a results folder was made with, from its manifest (as :func:`.storage.read_manifest`
+    returns it, validated); its modules are recorded, never imported. Raises :class:`CampaignError`
+    for a manifest whose identity is not a campaign or does not give its campaign hash."""
     from .spec import parse_campaign
 
     identity = manifest["identity"]
-    spec = parse_campaign({"campaign": identity["campaign"]}, "manifest.json")
-    return CampaignPlan(spec, identity["base"], manifest["base_label"], tuple(identity["modules"]))
+    spec = parse_campaign({"campaign": identity["campaign"]}, "manifest.json: identity")
+    try:
+        plan = CampaignPlan(spec, identity["base"], manifest["base_label"], (), list(identity["modules"]))
+    except ScenarioError as exc:
+        raise CampaignError(f"manifest.json: identity.base: {exc}") from None
+    if plan.hash != manifest["campaign_hash"]:
+        raise CampaignError(
+            f"manifest.json: campaign_hash {manifest['campaign_hash'][:12]} is not the hash of its identity "
+            f"({plan.hash[:12]}): the manifest was edited or damaged; refusing to read this folder"
+        )
+    return plan

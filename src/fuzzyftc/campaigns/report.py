@@ -14,6 +14,8 @@ has one; otherwise every run is one group. Quantiles skip non-finite values (a r
 
 from __future__ import annotations
 
+import shlex
+from collections.abc import Callable
 from html import escape
 from pathlib import Path
 
@@ -21,7 +23,9 @@ from ..controllers import DEFAULT_KIND
 from ..report.html import STYLE, _fmt, _img, _table
 from .plan import CampaignPlan, plan_from_manifest
 from .spec import CampaignError
-from .storage import RUN_COLUMNS, STATUS_COLUMNS, ResultStore, read_manifest
+from .storage import RUN_COLUMNS, STATUS_COLUMNS, ResultStore, read_manifest, write_atomic
+
+REPORT_LOCK = ".fuzzyftc-report-lock"  # two reports of one folder at once: the second is refused
 
 QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9)
 BINS = 10  # a random axis is cut into this many quantile bins
@@ -43,9 +47,10 @@ class _Campaign:
         self.manifest = read_manifest(out)
         self.plan: CampaignPlan = plan_from_manifest(self.manifest)
         self.con = con
-        parts = sorted(ResultStore(out).parts().items())
+        verified, self.rejected = ResultStore(out).verify(self.plan)  # only the parts that verify are read
+        parts = sorted(verified.items())
         if not parts:
-            raise CampaignError(f"{out}: no results yet; run the campaign first")
+            raise CampaignError(f"{out}: no results yet (no part that verifies); run the campaign first")
         con.read_parquet([str(p) for _, p in parts], union_by_name=True).create_view("runs")
         types = dict(con.execute("SELECT column_name, column_type FROM (DESCRIBE runs)").fetchall())
         leading = {*RUN_COLUMNS, *self.plan.axis_keys, *STATUS_COLUMNS}
@@ -189,7 +194,8 @@ class _Campaign:
 
 
 def _command(out: Path, run: int) -> str:
-    return f"fuzzyftc campaign scenario {out} {run} &gt; run.toml &amp;&amp; fuzzyftc run run.toml"
+    """The shell command that reruns run ``run``, as HTML (the folder's name is the user's)."""
+    return escape(f"fuzzyftc campaign scenario {shlex.quote(str(out))} {run} > run.toml && fuzzyftc run run.toml")
 
 
 def _percent(value) -> str:
@@ -270,17 +276,32 @@ def _ordered(frame, key_order):
     return frame.sort_values(["group" if "group" in frame else "g", "_order"]).drop(columns="_order")
 
 
-def write_report(out: str | Path) -> Path:
-    """Write ``DIR/report.html`` (and its figures in ``DIR/figures/``) from a campaign's results."""
-    import duckdb
-
-    from .figures import plot_bands, plot_heat_maps
+def write_report(out: str | Path, warn: Callable[[str], None] | None = None) -> Path:
+    """Write ``DIR/report.html`` (and its figures in ``DIR/figures/``) from the parts of a campaign's
+    results that verify; ``warn`` is called with a line for each entry of ``results/`` that does
+    not (it is left out, and the report says so). Everything user-controlled in the HTML (names,
+    keys, values, the folder's path) is escaped."""
+    from ..outputs import folder_lock
 
     out = Path(out)
-    figures = out / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    with duckdb.connect() as con:
+    if out.is_symlink():
+        raise CampaignError(f"{out}: is a symbolic link; give the campaign's folder itself")
+    read_manifest(out)  # a campaign's folder, before anything is written into it
+    with folder_lock(out, "writes the report of", REPORT_LOCK):
+        return _write_report(out, warn)
+
+
+def _write_report(out: Path, warn: Callable[[str], None] | None) -> Path:
+    import duckdb
+
+    from ..outputs import atomic_folder
+    from .figures import plot_bands, plot_heat_maps
+
+    with duckdb.connect() as con, atomic_folder(out / "figures", "the report's figures in") as figures:
         campaign = _Campaign(out, con)
+        for name, reason in campaign.rejected.items():
+            if warn:
+                warn(f"{out}/results/{name}: left out of the report: {reason}")
         plan, manifest = campaign.plan, campaign.manifest
         outcome = campaign.outcome()
         body = [
@@ -307,6 +328,15 @@ def write_report(out: str | Path) -> Path:
             )
         )
         body.append(_axes_table(plan))
+        if campaign.rejected:
+            body.append(
+                f"<p class='small'>Left out ({len(campaign.rejected)} entries of <code>results/</code> that do "
+                "not verify against the campaign's record; <code>--resume</code> computes their chunks again): "
+                + "; ".join(
+                    f"<code>{escape(name)}</code>: {escape(reason)}" for name, reason in campaign.rejected.items()
+                )
+                + "</p>"
+            )
         body.append(
             f"<p class='small'>Headline metric (worst runs, heat maps): <code>{escape(campaign.headline)}"
             f"</code>. Bands and medians are over the runs that completed; non-finite values (a recovery "
@@ -380,7 +410,7 @@ def write_report(out: str | Path) -> Path:
         f"{escape(plan.spec.name)}</title><style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n"
     )
     path = out / "report.html"
-    path.write_text(html, "utf-8")
+    write_atomic(path, html.encode("utf-8"))  # replaces a link or an old report, never writes through one
     return path
 
 

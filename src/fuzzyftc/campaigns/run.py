@@ -85,6 +85,7 @@ class CampaignProgress:
     workers: int = 0
     seconds: float = 0.0
     versions_changed: dict | None = None  # package -> (version before, now), on a resume
+    rejected: dict[str, str] | None = None  # on a resume: the parts that did not verify (computed again), and why
 
     @property
     def failures(self) -> int:
@@ -150,30 +151,45 @@ def run_campaign(
         LocalCluster: worker processes (default: one per core). Existing scheduler: wait until
         this many workers have joined (default 1).
     resume : bool
-        Continue a stopped campaign: compute only the chunks without a part.
+        Continue a stopped campaign: compute only the chunks whose part is missing or does not
+        verify (:meth:`~fuzzyftc.campaigns.storage.ResultStore.verify`).
     on_start, on_chunk : callable, optional
         Called once the cluster is up, and after each part is written (with its run count).
 
     Raises
     ------
     CampaignError
-        A folder of another campaign, an unreachable scheduler, or a chunk that failed (its
-        worker died too often); the parts written so far stay, and ``resume`` continues.
+        A folder of another campaign (or in use by another process), an unreachable scheduler,
+        or a chunk that failed (its worker died too often); the parts written so far stay, and
+        ``resume`` continues.
     """
+    with ResultStore(out) as store:  # holds the folder's lock until the campaign ends
+        return _run_chunks(plan, store, store.open(plan, resume), scheduler, workers, on_start, on_chunk)
+
+
+def _run_chunks(
+    plan: CampaignPlan,
+    store: ResultStore,
+    done: set[int],
+    scheduler: str | None,
+    workers: int | None,
+    on_start: Callable[[CampaignProgress], None] | None,
+    on_chunk: Callable[[CampaignProgress, int], None] | None,
+) -> CampaignProgress:
+    """:func:`run_campaign` once its folder is open: the chunks not in ``done``, on Dask."""
     from distributed import as_completed
 
-    store = ResultStore(out)
-    done = store.open(plan, resume)
-    todo = [c for c in range(plan.n_chunks) if c not in done]
     progress = CampaignProgress(
         total_runs=plan.n_runs,
         skipped_runs=sum(len(plan.chunk_runs(c)) for c in done),
         versions_changed=store.versions_changed,
+        rejected=store.rejected,
     )
-    if not todo:
+    if len(done) == plan.n_chunks:
         if on_start:
             on_start(progress)
         return progress
+    todo = (c for c in range(plan.n_chunks) if c not in done)  # counted, never listed: a chunk index at a time
     start = time.perf_counter()
     with dask_client(scheduler, workers) as client:
         progress.dashboard = client.dashboard_link

@@ -19,22 +19,30 @@ A campaign file is TOML with one ``[campaign]`` table::
     low = 2.0
     high = 8.0
 
-Keys are the dotted keys of ``fuzzyftc run --set``; a grid value may be a whole table (a
-``controller`` with its parameters). Validated once at the boundary (pydantic), with messages
-that name the key, the value and what is allowed; the values are then checked against the
-scenario itself (:func:`fuzzyftc.campaigns.plan.CampaignPlan.check`).
+Keys are the dotted keys of ``fuzzyftc run --set`` (``faults.00.value`` is read as
+``faults.0.value``); a grid value may be a whole table (a ``controller`` with its parameters).
+Validated once at the boundary (pydantic), with messages that name the key, the value and what is
+allowed: numbers and counts of their own type (``chunk = 2.5`` and ``replications = "3"`` are
+refused), no key twice or inside another's table, draws whose arithmetic stays finite, and at
+most :func:`fuzzyftc.limits.max_campaign_runs` runs, counted from the axes' lengths before any
+value is built. The values are then checked against the scenario itself
+(:func:`fuzzyftc.campaigns.plan.CampaignPlan.check`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from pathlib import Path
 from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ..scenarios.loader import ScenarioError, format_validation_errors, parse_toml, read_text_file
+from ..config_types import Count, Real
+from ..limits import MAX_AXIS_VALUES, max_campaign_runs
+from ..scenarios.loader import ScenarioError, format_validation_errors, normalise_key, parse_toml, read_text_file
 
 Distribution = Literal["uniform", "normal", "loguniform", "choice"]
 DISTRIBUTIONS = get_args(Distribution)
@@ -43,6 +51,11 @@ DISTRIBUTIONS = get_args(Distribution)
 class CampaignError(ScenarioError):
     """A campaign that cannot be read, planned or continued; the message names the key (a
     :class:`~fuzzyftc.ScenarioError`, so a ``ValueError``: the one boundary for input)."""
+
+
+def digest(value) -> str:
+    """SHA-256 of a JSON-able value (sorted keys): what identifies a campaign or a tuning problem."""
+    return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
 
 
 class _Table(BaseModel):
@@ -77,11 +90,13 @@ class GridAxis(_Table):
 
     key: str = Field(min_length=1, description="a dotted scenario key (faults.0.value, controller, ...)")
     values: list[Any] | None = Field(None, description="the values, numbers, strings or tables")
-    start: float | None = Field(None, description="first value of a spaced axis")
-    stop: float | None = Field(None, description="last value of a spaced axis")
-    num: int | None = Field(None, description="number of values of a spaced axis, >= 1")
+    start: Real | None = Field(None, description="first value of a spaced axis")
+    stop: Real | None = Field(None, description="last value of a spaced axis")
+    num: Count | None = Field(None, description=f"number of values of a spaced axis, 1 to {MAX_AXIS_VALUES:,}")
     scale: Literal["linear", "log"] = Field("linear", description="spacing of start/stop/num")
     labels: list[str] | None = Field(None, description="the values' names in the results (one per value)")
+
+    _normalised_key = field_validator("key")(normalise_key)
 
     @model_validator(mode="after")
     def _one_way(self):
@@ -91,7 +106,7 @@ class GridAxis(_Table):
                 raise ValueError(f"{self.key}: give 'values' or 'start', 'stop' and 'num', not both")
             if not self.values:
                 raise ValueError(f"{self.key}: 'values' is empty; give at least one value")
-        elif any(v is None for v in spaced):
+        elif self.start is None or self.stop is None or self.num is None:
             raise ValueError(f"{self.key}: give 'values', or all of 'start', 'stop' and 'num'")
         else:
             if self.num < 1:
@@ -100,9 +115,34 @@ class GridAxis(_Table):
                 raise ValueError(
                     f"{self.key}: scale = 'log' needs start > 0 and stop > 0, got {self.start} and {self.stop}"
                 )
-        if self.labels is not None and len(self.labels) != len(self.points()):
-            raise ValueError(f"{self.key}: {len(self.labels)} labels for {len(self.points())} values")
+            if not math.isfinite(self.stop - self.start):
+                raise ValueError(
+                    f"{self.key}: stop - start = {self.stop:g} - ({self.start:g}) overflows; the values "
+                    "between them cannot be spaced"
+                )
+        if self.count() > MAX_AXIS_VALUES:  # counted, not built: a num of 1e12 allocates nothing
+            what = f"num = {self.count():,}" if self.values is None else f"{self.count():,} values"
+            raise ValueError(
+                f"{self.key}: {what}: a grid axis has at most {MAX_AXIS_VALUES:,} values (each is checked "
+                "against the scenario before any run); draw the key with a [[campaign.random]] axis instead"
+            )
+        if self.labels is not None and len(self.labels) != self.count():
+            raise ValueError(f"{self.key}: {len(self.labels)} labels for {self.count()} values")
+        seen: set = set()
+        for value in self.column_values():  # one label per value: the rows must say which run is which
+            if value in seen:
+                given = "labels: the label" if self.labels is not None else "the value"
+                raise ValueError(
+                    f"{self.key}: {given} {value!r} is given twice; the results would not tell their runs apart"
+                )
+            seen.add(value)
         return self
+
+    def count(self) -> int:
+        """The number of values, without building them."""
+        if self.values is not None:
+            return len(self.values)
+        return self.num or 0
 
     def points(self) -> list:
         """The axis values, in order."""
@@ -135,12 +175,14 @@ class RandomAxis(_Table):
 
     key: str = Field(min_length=1, description="a dotted scenario key")
     distribution: Distribution = Field(description="uniform, normal, loguniform or choice")
-    low: float | None = Field(None, description="lower bound (uniform, loguniform; normal: clip)")
-    high: float | None = Field(None, description="upper bound (uniform, loguniform; normal: clip)")
-    mean: float | None = Field(None, description="normal: the mean")
-    std: float | None = Field(None, description="normal: the standard deviation, > 0")
+    low: Real | None = Field(None, description="lower bound (uniform, loguniform; normal: clip)")
+    high: Real | None = Field(None, description="upper bound (uniform, loguniform; normal: clip)")
+    mean: Real | None = Field(None, description="normal: the mean")
+    std: Real | None = Field(None, description="normal: the standard deviation, > 0")
     values: list[Any] | None = Field(None, description="choice: the values")
-    weights: list[float] | None = Field(None, description="choice: their probabilities (normalised)")
+    weights: list[Real] | None = Field(None, description="choice: their probabilities (normalised)")
+
+    _normalised_key = field_validator("key")(normalise_key)
 
     _FIELDS: ClassVar[dict[str, tuple[set, set]]] = {  # (allowed, required) parameters
         "uniform": ({"low", "high"}, {"low", "high"}),
@@ -165,19 +207,38 @@ class RandomAxis(_Table):
             raise ValueError(f"{self.key}: low = {self.low} must be < high = {self.high}")
         if self.distribution == "loguniform" and not self.low > 0:
             raise ValueError(f"{self.key}: a loguniform draw needs low > 0, got {self.low}")
-        if self.distribution == "normal" and not self.std > 0:
-            raise ValueError(f"{self.key}: std = {self.std}: must be > 0")
+        if self.distribution == "uniform" and not math.isfinite(self.high - self.low):
+            raise ValueError(
+                f"{self.key}: high - low = {self.high:g} - ({self.low:g}) overflows; a uniform draw "
+                "needs a range of finite width"
+            )
+        if self.distribution == "normal":
+            if not self.std > 0:
+                raise ValueError(f"{self.key}: std = {self.std}: must be > 0")
+            if not math.isfinite(abs(self.mean) + _NORMAL_REACH * self.std):  # mean + std * z, |z| < 64
+                raise ValueError(f"{self.key}: mean = {self.mean:g}, std = {self.std:g}: draws would overflow")
         if self.distribution == "choice":
             if not self.values:
                 raise ValueError(f"{self.key}: 'values' is empty; give at least one value")
             if self.weights is not None:
                 if len(self.weights) != len(self.values):
                     raise ValueError(f"{self.key}: {len(self.weights)} weights for {len(self.values)} values")
-                if any(w < 0 for w in self.weights) or not sum(self.weights) > 0:
+                total = _total(self.weights)
+                if any(w < 0 for w in self.weights) or not total > 0:
                     raise ValueError(f"{self.key}: weights = {self.weights}: must be >= 0 with a positive sum")
+                # numpy's own test of the probabilities a choice is drawn with
+                if not (math.isfinite(total) and abs(float(self.probabilities().sum()) - 1.0) <= _P_TOLERANCE):
+                    raise ValueError(
+                        f"{self.key}: weights = {self.weights}: their sum ({total:g}) overflows; "
+                        "give smaller numbers in the same ratio"
+                    )
             if _scalar_kind(self.values) == "label":
                 raise ValueError(f"{self.key}: choice values must be numbers, strings or booleans of one type")
         return self
+
+    def probabilities(self) -> np.ndarray | None:
+        """A choice's weights normalised to sum to 1 (None: equal)."""
+        return None if self.weights is None else np.asarray(self.weights) / _total(self.weights)
 
     def bounds(self) -> tuple[float, float]:
         """``(low, high)`` of a uniform or loguniform draw (its validator requires both)."""
@@ -212,24 +273,59 @@ class RandomAxis(_Table):
                 max(value, -math.inf if self.low is None else self.low), math.inf if self.high is None else self.high
             )
         values = self.choices()
-        p = None if self.weights is None else np.asarray(self.weights) / sum(self.weights)
-        value = values[int(rng.choice(len(values), p=p))]
-        return float(value) if _scalar_kind(values) == "float" else value
+        value = values[int(rng.choice(len(values), p=self.probabilities()))]
+        return self._drawn(value)
+
+    def _drawn(self, value):
+        """A choice value as a draw returns it (an int among floats as a float)."""
+        return float(value) if _scalar_kind(self.choices()) == "float" else value
 
     def representative(self):
-        """A value a draw can take (the middle of its range), to check the key against the
-        scenario up front; draws that make a run invalid become rows with their error."""
+        """A value a draw can take (the middle of its range), at which the other axes are checked."""
+        return self.checked_values()[0][1]
+
+    def checked_values(self) -> list[tuple[str, Any]]:
+        """``(what, value)`` for the values checked against the scenario before any run: the
+        middle and both ends of a uniform or loguniform range, a normal draw's mean and its clip
+        bounds, every value of a choice. (A normal draw without bounds can still fall where its
+        run is invalid: that run is a row with its error.)"""
         if self.distribution == "choice":
-            return self.choices()[0]
+            return [(f"value {j} of the choice", self._drawn(v)) for j, v in enumerate(self.choices())]
         if self.distribution == "normal":
             mean, _ = self.mean_std()
-            return min(
+            clipped = min(
                 max(mean, -math.inf if self.low is None else self.low), math.inf if self.high is None else self.high
             )
+            ends = [("its clip at low", self.low), ("its clip at high", self.high)]
+            return [("its mean", clipped)] + [(what, v) for what, v in ends if v is not None]
         low, high = self.bounds()
-        if self.distribution == "loguniform":
-            return math.sqrt(low * high)
-        return 0.5 * (low + high)
+        middle = math.sqrt(low) * math.sqrt(high) if self.distribution == "loguniform" else low + 0.5 * (high - low)
+        return [
+            ("the middle of its range", middle),
+            ("the low end of its range", low),
+            ("the high end of its range", high),
+        ]
+
+
+_NORMAL_REACH = 64.0  # beyond any standard normal numpy draws: a draw is mean + std * z
+_P_TOLERANCE = math.sqrt(np.finfo(np.float64).eps)  # numpy's tolerance on the sum of choice probabilities
+
+
+def _total(weights: list[float]) -> float:
+    """The exact sum of ``weights`` (``inf`` if it overflows)."""
+    try:
+        return math.fsum(weights)
+    except OverflowError:
+        return math.inf
+
+
+def _prefix(a: str, b: str) -> bool:
+    """``a`` names a table that holds ``b`` (``controller`` holds ``controller.kind``)."""
+    return b.startswith(a + ".")
+
+
+#: keys that start a fresh section when set to another value (fuzzyftc.scenarios.loader.apply_overrides)
+_FRESH_SECTION = ("controller.kind", "plant.name")
 
 
 class CampaignSection(_Table):
@@ -238,9 +334,9 @@ class CampaignSection(_Table):
     name: str = Field("campaign", description="the campaign's name")
     description: str = Field("", description="one line about it")
     base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the campaign file)")
-    seed: int = Field(0, ge=0, description="seed of the runs' streams, >= 0")
-    replications: int = Field(1, ge=1, description="runs per grid point, each with its own seed, >= 1")
-    chunk: int = Field(64, ge=1, description="runs per task and per Parquet part, >= 1")
+    seed: Count = Field(0, ge=0, description="seed of the runs' streams, >= 0")
+    replications: Count = Field(1, ge=1, description="runs per grid point, each with its own seed, >= 1")
+    chunk: Count = Field(64, ge=1, description="runs per task and per Parquet part, >= 1")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
     grid: list[GridAxis] = Field(default_factory=list, description="grid axes (their cross product)")
     random: list[RandomAxis] = Field(default_factory=list, description="axes drawn per run")
@@ -250,14 +346,25 @@ class CampaignSection(_Table):
         "default: the first output's rmse_after_fault (rmse without faults)",
     )
 
+    @field_validator("set")
+    @classmethod
+    def _normalised_set(cls, value: dict[str, Any]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, item in value.items():
+            if normalise_key(key) in out:
+                raise ValueError(f"{key!r} and {normalise_key(key)!r} are one key, given twice")
+            out[normalise_key(key)] = item
+        return out
+
     @model_validator(mode="after")
     def _distinct_keys(self):
-        seen = {}
-        for where, key in (
+        seen: dict[str, str] = {}
+        keys = (
             [("grid", a.key) for a in self.grid]
             + [("random", a.key) for a in self.random]
             + [("set", k) for k in self.set]
-        ):
+        )
+        for where, key in keys:
             if key == "seed":
                 raise ValueError(
                     f"campaign.{where}: key 'seed' is not allowed: every run's seed is derived "
@@ -266,6 +373,38 @@ class CampaignSection(_Table):
             if key in seen:
                 raise ValueError(f"key {key!r} is given twice (in campaign.{seen[key]} and campaign.{where})")
             seen[key] = where
+        # a key inside another's table: one would override the other, and the results would label
+        # values the runs did not use (only a shared table refined by an axis is meant)
+        for where, key in keys:
+            for other_where, other in keys:
+                if _prefix(key, other) and not (where == "set" and other_where != "set"):
+                    raise ValueError(
+                        f"campaign.{where} {key!r} and campaign.{other_where} {other!r} overlap: {key!r} holds "
+                        f"{other!r}; give one of them (a table value can hold both)"
+                    )
+                section = key.split(".")[0]
+                if where != "set" and key in _FRESH_SECTION and other_where == "set" and _prefix(section, other):
+                    raise ValueError(
+                        f"campaign.set {other!r} would be lost in runs of the axis {key!r}: setting {key} starts "
+                        f"a fresh [{section}] section; give the axis table values that hold it instead"
+                    )
+        return self
+
+    @model_validator(mode="after")
+    def _runs_within_the_cap(self):
+        """Count the runs from the axes' lengths (nothing is built) and refuse more than the cap."""
+        cap = max_campaign_runs()
+        raise_it = f"above the cap of {cap:,} runs per campaign (set FUZZYFTC_MAX_RUNS to raise it)"
+        points = 1
+        for j, axis in enumerate(self.grid):
+            points *= axis.count()
+            if points > cap:
+                sizes = " x ".join(f"{a.count():,}" for a in self.grid[: j + 1])
+                raise ValueError(f"campaign.grid: {sizes} = {points:,} grid points, {raise_it}")
+        runs = points * self.replications
+        if runs > cap:
+            per = f" x {points:,} grid points = {runs:,} runs" if points > 1 else " runs"
+            raise ValueError(f"campaign.replications = {self.replications:,}{per}, {raise_it}")
         return self
 
 

@@ -1,8 +1,11 @@
-"""A campaign's results folder: one Parquet part per chunk, each written atomically, and a manifest.
+"""A campaign's results folder: one Parquet part per chunk, each recorded and written atomically, and a manifest.
 
 ::
 
+    DIR/.fuzzyftc-output         the marker: a campaign's folder (fuzzyftc.outputs.prepare_in_place_folder)
+    DIR/.fuzzyftc-lock           locked by the process that runs the campaign (fuzzyftc.outputs.folder_lock)
     DIR/manifest.json            campaign hash and identity, package versions, chunks done
+    DIR/parts.jsonl              one line per part written: chunk, rows, bytes, SHA-256, campaign hash
     DIR/results/part-000000.parquet ...   one row per run of chunk 0, ...
     DIR/report.html
 
@@ -10,21 +13,31 @@ A row holds ``run``, ``replication``, ``seed``, one column per axis named by its
 ``diverged_at``, ``error`` (the text of what a run raised, else null) and every metric of
 :func:`fuzzyftc.metrics_frame` (``y1.rmse``, ``u2.chattering``, ...; null for a run that raised).
 
-A part is written to a temporary file, flushed to disk (``fsync``) and renamed into place, so a
-part that exists is complete: the parts are what is done, and the manifest's ``chunks_done``
-records them. A stop, even ``SIGKILL``, loses at most the chunks in flight.
+A part's record is appended to ``parts.jsonl`` and flushed to disk (``fsync``) before the part
+is written to a temporary file, flushed and renamed into place, so a part that exists is complete
+and recorded; a stop, even ``SIGKILL``, loses at most the chunks in flight. The record is a log
+appended to, not a field of ``manifest.json``, so that recording a part costs the same whatever
+the number of parts. Nothing on disk is trusted: a part is read (by ``--resume``, the report,
+:func:`load_results`) only if it is a regular file named as its chunk's part, recorded for this
+campaign with its size and SHA-256, and its bytes give that SHA-256 (:meth:`ResultStore.verify`);
+``--resume`` computes again every chunk whose part is missing or does not verify.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import os
 import platform
 import re
+import stat
 import time
 from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .spec import CampaignError
 
@@ -35,13 +48,43 @@ if TYPE_CHECKING:  # pragma: no cover
     from .plan import CampaignPlan, RunPoint
 
 MANIFEST = "manifest.json"
+PART_LOG = "parts.jsonl"
 RESULTS = "results"
-FORMAT = 1
+FORMAT = 2  # 2: parts recorded with their SHA-256 in parts.jsonl, modules by their content
 PART = re.compile(r"^part-(\d+)\.parquet$")
 #: the columns before the axes and metrics
 RUN_COLUMNS = ("run", "replication", "seed")
 STATUS_COLUMNS = ("outcome", "bounded", "diverged_at", "error")
 VERSIONED = ("fuzzyftc", "numpy", "numba", "scipy", "pydantic", "pyarrow", "dask", "distributed")
+MAX_MANIFEST_BYTES = 64 * 1024 * 1024  # a manifest is a few kB; its base scenario at most a few MB
+_SHA256 = r"^[0-9a-f]{64}$"
+
+
+class ModuleRecord(BaseModel):
+    """A module a campaign imported, as its manifest records it (never imported from there)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+    module: str
+    sha256: str | None = Field(pattern=_SHA256)
+
+
+class Identity(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+    campaign: dict[str, Any]
+    base: dict[str, Any]
+    modules: list[ModuleRecord]
+
+
+class Manifest(BaseModel):
+    """What :func:`read_manifest` checks of ``manifest.json`` (other keys are informative)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    format: Literal[2]
+    campaign_hash: str = Field(pattern=_SHA256)
+    base_label: str
+    identity: Identity
+    versions: dict[str, str] = Field(default_factory=dict)
+    earlier_versions: list[dict[str, Any]] = Field(default_factory=list)
 
 
 def package_versions() -> dict[str, str]:
@@ -91,29 +134,94 @@ def _diff(old: Any, new: Any, where: str = "") -> list[str]:
 
 
 class ResultStore:
-    """The results folder of one campaign."""
+    """The results folder of one campaign: a context manager that holds the folder's lock from
+    :meth:`open` until it exits (a second process on the folder is refused, naming this one)."""
 
     def __init__(self, out: str | Path):
         self.out = Path(out)
         self.results = self.out / RESULTS
         self.manifest_path = self.out / MANIFEST
+        self.log_path = self.out / PART_LOG
         self.manifest: dict = {}
         self.done: set[int] = set()
+        self.rejected: dict[str, str] = {}  # on resume: the entries of results/ that did not verify, and why
         self.versions_changed: dict[str, tuple] = {}  # package -> (before, now), on resume
+        self._plan: CampaignPlan | None = None
+        self._held = contextlib.ExitStack()
+        self._log: int | None = None
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the lock (and the part log)."""
+        if self._log is not None:
+            os.close(self._log)
+            self._log = None
+        self._held.close()
 
     def part_path(self, chunk: int) -> Path:
         return self.results / f"part-{chunk:06d}.parquet"
 
-    def parts(self) -> dict[int, Path]:
-        """The complete parts on disk, by chunk."""
-        if not self.results.is_dir():
-            return {}
-        return {int(m.group(1)): p for p in self.results.iterdir() if (m := PART.match(p.name))}
+    def verify(self, plan: CampaignPlan) -> tuple[dict[int, Path], dict[str, str]]:
+        """``(chunk -> path of its part, name -> why it is not read)`` of the entries of ``results/``.
+
+        A part verifies if it is a regular file (not a symbolic link) named as its chunk's part, and
+        ``parts.jsonl`` records, for this campaign and chunk, its size, its SHA-256 and the chunk's
+        row count; anything else there (truncated, empty or garbage parts, parts of another campaign,
+        links) is never read."""
+        if not self.results.exists():
+            return {}, {}
+        _check_folder(self.results, f"{self.out}: {RESULTS}/")
+        records = read_part_log(self.log_path, plan.hash)
+        verified: dict[int, Path] = {}
+        rejected: dict[str, str] = {}
+        for entry in sorted(os.scandir(self.results), key=lambda e: e.name):
+            chunk = _chunk_of(entry.name)
+            if chunk is None:
+                continue  # a temporary file, or not ours: never read
+            reason = None
+            if entry.name != self.part_path(chunk).name:
+                reason = "not the name this campaign gives a part"
+            elif chunk >= plan.n_chunks:
+                reason = f"not a chunk of this campaign (it has {plan.n_chunks:,})"
+            elif entry.is_symlink():
+                reason = "a symbolic link; a part is read only as the file this campaign wrote"
+            elif not entry.is_file(follow_symlinks=False):
+                reason = "not a file"
+            elif chunk not in records:
+                reason = f"not recorded in {PART_LOG}"
+            else:
+                size = entry.stat(follow_symlinks=False).st_size
+                expected = len(plan.chunk_runs(chunk))
+                wanted = [r for r in records[chunk] if r["bytes"] == size and r["rows"] == expected]
+                if not wanted or _file_sha256(Path(entry.path)) not in {r["sha256"] for r in wanted}:
+                    reason = "its content is not the one recorded: truncated, replaced, or another campaign's"
+            if reason is None:
+                verified[chunk] = Path(entry.path)
+            else:
+                rejected[entry.name] = reason
+        return verified, rejected
 
     def open(self, plan: CampaignPlan, resume: bool) -> set[int]:
-        """Create the folder, or check that it holds this campaign (``resume``); returns the chunks
-        already done. Raises :class:`CampaignError` for a folder of another campaign."""
-        if self.manifest_path.exists():
+        """Create the folder and take its lock, or check that it holds this campaign (``resume``);
+        returns the chunks already done (their parts verify). Raises :class:`CampaignError` for a
+        folder of another campaign, a folder that is not a campaign's, or a folder in use."""
+        from ..outputs import folder_lock, prepare_in_place_folder
+        from ..scenarios import ScenarioError
+
+        try:
+            prepare_in_place_folder(self.out, "campaign")
+            self._held.enter_context(folder_lock(self.out, "runs a campaign in"))
+        except CampaignError:
+            raise
+        except ScenarioError as exc:
+            raise CampaignError(str(exc)) from None
+        self._plan = plan
+        if self.manifest_path.exists() or self.manifest_path.is_symlink():
             if not resume:
                 raise CampaignError(
                     f"{self.out} already holds a campaign ({MANIFEST}); continue it with --resume "
@@ -128,15 +236,27 @@ class ResultStore:
                     f"{', ...' if len(changed) > 6 else ''}); refusing to mix their results. Run the changed "
                     f"campaign with another --out"
                 )
+            verified, self.rejected = self.verify(plan)
             for stale in self.results.glob(".*.tmp"):  # a part being written when the campaign stopped
                 stale.unlink()
-            self.done = set(self.parts())
+            for name, reason in self.rejected.items():  # computed again; until then nothing unverified is left
+                chunk = _chunk_of(name)
+                if chunk is not None and chunk < plan.n_chunks and name == self.part_path(chunk).name:
+                    _remove_entry(self.results / name)
+                    self.rejected[name] = f"{reason}; removed, chunk {chunk} runs again"
+                else:
+                    self.rejected[name] = f"{reason}; never read"
+            self.done = set(verified)
+            # the counts are the plan's (the manifest's copies are informative, never trusted)
+            self.manifest.update(runs=plan.n_runs, chunk=plan.spec.chunk, chunks=plan.n_chunks, axes=plan.axis_keys)
         else:
-            if self.parts():
-                raise CampaignError(
-                    f"{self.results} holds parts but {self.out} has no {MANIFEST}; choose another --out"
-                )
-            self.results.mkdir(parents=True, exist_ok=True)
+            if self.results.exists() or self.results.is_symlink():
+                _check_folder(self.results, f"{self.out}: {RESULTS}/")
+                if any(PART.match(name) for name in os.listdir(self.results)):
+                    raise CampaignError(
+                        f"{self.results} holds parts but {self.out} has no {MANIFEST}; choose another --out"
+                    )
+            self.results.mkdir(exist_ok=True)
             self.manifest = {
                 "format": FORMAT,
                 "campaign_hash": plan.hash,
@@ -146,9 +266,11 @@ class ResultStore:
                 "chunk": plan.spec.chunk,
                 "chunks": plan.n_chunks,
                 "axes": plan.axis_keys,
+                "modules": list(plan.modules),
                 "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "identity": plan.identity(),
             }
+        self._open_log()
         versions = package_versions()
         earlier = self.manifest.get("versions")
         self.versions_changed = (
@@ -160,14 +282,40 @@ class ResultStore:
         self._write_manifest()
         return set(self.done)
 
+    def _open_log(self) -> None:
+        """Open ``parts.jsonl`` to append (never through a link); end a line a stop left half-written."""
+        try:
+            self._log = os.open(
+                self.log_path, os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644
+            )
+            if not stat.S_ISREG(os.fstat(self._log).st_mode):
+                raise CampaignError(f"{self.log_path}: not a file")
+            size = os.fstat(self._log).st_size
+            if size and os.pread(self._log, 1, size - 1) != b"\n":
+                os.write(self._log, b"\n")
+        except OSError as exc:
+            raise CampaignError(f"{self.log_path}: cannot be written ({exc.strerror or exc})") from None
+
     def write_part(self, chunk: int, table: pa.Table) -> None:
-        """Write chunk ``chunk``'s rows atomically and record it in the manifest."""
+        """Record chunk ``chunk``'s part, then write its rows atomically, and note it in the manifest."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        if self._plan is None or self._log is None:
+            raise RuntimeError("ResultStore.write_part before open")
         sink = pa.BufferOutputStream()
         pq.write_table(table, sink)
-        write_atomic(self.part_path(chunk), sink.getvalue().to_pybytes())
+        data = sink.getvalue().to_pybytes()
+        record = {
+            "chunk": chunk,
+            "rows": table.num_rows,
+            "bytes": len(data),
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "campaign": self._plan.hash,
+        }
+        os.write(self._log, (json.dumps(record) + "\n").encode())
+        os.fsync(self._log)  # recorded before it exists: a part on disk is always recorded
+        write_atomic(self.part_path(chunk), data)
         self.done.add(chunk)
         self._write_manifest()
 
@@ -178,17 +326,81 @@ class ResultStore:
         write_atomic(self.manifest_path, (json.dumps(self.manifest, indent=1, default=str) + "\n").encode())
 
 
+def _check_folder(path: Path, what: str) -> None:
+    if path.is_symlink():
+        raise CampaignError(f"{what} is a symbolic link; the results are only read from the campaign's own folder")
+    if not path.is_dir():
+        raise CampaignError(f"{what} is not a folder")
+
+
+def _chunk_of(name: str) -> int | None:
+    match = PART.match(name)
+    return int(match.group(1)) if match else None
+
+
+def _remove_entry(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        raise CampaignError(f"{path}: a folder where a part belongs; remove it and resume again")
+    path.unlink()
+
+
+def _file_sha256(path: Path) -> str:
+    with open(os.open(path, os.O_RDONLY | os.O_NOFOLLOW), "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+def read_part_log(path: Path, campaign_hash: str) -> dict[int, list[dict]]:
+    """Chunk -> the records of its parts in ``parts.jsonl`` for the campaign ``campaign_hash``; a
+    line that is not a whole record of this campaign (a stop in mid-line, garbage) is skipped."""
+    records: dict[int, list[dict]] = {}
+    if path.is_symlink() or not path.is_file():
+        return records
+    with open(path, "rb") as handle:
+        for line in handle:
+            try:
+                record = json.loads(line)
+            except (ValueError, RecursionError):
+                continue
+            if (
+                isinstance(record, dict)
+                and record.get("campaign") == campaign_hash
+                and all(type(record.get(k)) is int and record[k] >= 0 for k in ("chunk", "rows", "bytes"))
+                and isinstance(record.get("sha256"), str)
+            ):
+                records.setdefault(record["chunk"], []).append(record)
+    return records
+
+
 def read_manifest(out: str | Path) -> dict:
-    """The manifest of the campaign results in ``out`` (``CampaignError`` if it is not one)."""
+    """The manifest of the campaign results in ``out``, checked (:class:`Manifest`, and its
+    campaign hash against its identity, :func:`.plan.plan_from_manifest`); a one-line
+    :class:`CampaignError` if it is not one."""
+    from ..scenarios.loader import format_validation_errors
+
     path = Path(out) / MANIFEST
-    if not path.is_file():
+    if not Path(out).is_dir():
+        raise CampaignError(f"{out}: not a campaign results folder (not a folder)")
+    if path.is_symlink() or not path.is_file():
         raise CampaignError(f"{out}: not a campaign results folder (no {MANIFEST})")
     try:
-        manifest = json.loads(path.read_text("utf-8"))
-    except json.JSONDecodeError as exc:
-        raise CampaignError(f"{path}: not valid JSON: {exc}") from None
+        if path.stat().st_size > MAX_MANIFEST_BYTES:
+            raise CampaignError(f"{path}: larger than {MAX_MANIFEST_BYTES:,} bytes; not a manifest fuzzyftc wrote")
+        manifest = json.loads(path.read_bytes())
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise CampaignError(f"{path}: not valid JSON: {type(exc).__name__}: {str(exc)[:200]}") from None
+    except OSError as exc:
+        raise CampaignError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not isinstance(manifest, dict):
+        raise CampaignError(f"{path}: expected a JSON object, got {type(manifest).__name__}")
     if manifest.get("format") != FORMAT:
-        raise CampaignError(f"{path}: format {manifest.get('format')!r}; this fuzzyftc reads format {FORMAT}")
+        raise CampaignError(
+            f"{path}: format {str(manifest.get('format'))[:40]!r}; this fuzzyftc reads format {FORMAT} "
+            "(a folder of an older fuzzyftc: run its campaign again into a new folder)"
+        )
+    try:
+        Manifest.model_validate(manifest)
+    except ValidationError as exc:
+        raise CampaignError(format_validation_errors(str(path), exc, Manifest).splitlines()[0]) from None
     return manifest
 
 
@@ -240,19 +452,22 @@ def load_results(out: str | Path) -> pd.DataFrame:
     """Every row of a campaign's results, ordered by run: ``run``, ``replication``, ``seed``, the
     axes, ``bounded``, ``diverged_at``, ``error``, then the metrics by name.
 
-    The parts are read with DuckDB with their columns united by name (runs of different
-    controller kinds have different metrics); a metric a run does not have is null.
+    Only the parts that verify are read (:meth:`ResultStore.verify`), with DuckDB, their columns
+    united by name (runs of different controller kinds have different metrics); a metric a run
+    does not have is null.
     """
     import duckdb
 
-    manifest = read_manifest(out)
-    parts = sorted(ResultStore(out).parts().items())
-    leading = [*RUN_COLUMNS, *manifest["axes"], *STATUS_COLUMNS]
+    from .plan import plan_from_manifest
+
+    plan = plan_from_manifest(read_manifest(out))
+    parts, _ = ResultStore(out).verify(plan)
+    leading = [*RUN_COLUMNS, *plan.axis_keys, *STATUS_COLUMNS]
     if not parts:
         import pandas as pd
 
         return pd.DataFrame(columns=leading)
-    files = [str(path) for _, path in parts]
+    files = [str(path) for _, path in sorted(parts.items())]
     with duckdb.connect() as con:
         frame = con.execute("SELECT * FROM read_parquet(?, union_by_name = true) ORDER BY run", [files]).df()
     metrics = sorted(c for c in frame.columns if c not in leading)

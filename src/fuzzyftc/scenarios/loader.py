@@ -168,6 +168,12 @@ def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
         node[last] = value
 
 
+def normalise_key(key: str) -> str:
+    """A dotted key in the one form that names its place: list indices without leading zeros
+    (``faults.00.value`` is ``faults.0.value``), so that two spellings of one key are seen as one."""
+    return ".".join(str(int(part)) if part.isascii() and part.isdigit() else part for part in key.split("."))
+
+
 def _index(node: list, part: str, where: str, label: str) -> int:
     if not (part.isascii() and part.isdigit()) or int(part) >= len(node):
         raise ScenarioError(f"{label}: override {where}: index {part!r} out of range (0 to {len(node) - 1})")

@@ -62,7 +62,7 @@ def study(
 
             spec = read_study_file(file)
             plan = plan_study(spec.quickened() if quick else spec, file.parent, str(file), modules)
-        prepare_folder(out)
+        prepare_folder(out, "study")
     except ScenarioError as exc:
         fail(str(exc))
     database = out / "study.db"

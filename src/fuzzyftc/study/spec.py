@@ -41,6 +41,7 @@ from typing import Any
 
 from pydantic import Field, model_validator
 
+from ..config_types import Count, Real
 from ..tuning.spec import Parameter, ScenarioSet, Table, TuneOptions, read_toml_file, validate
 
 
@@ -68,15 +69,15 @@ class TestSet(ScenarioSet):
     """One ``[[study.test]]`` entry: a scenario set with its family and fault magnitude."""
 
     family: str = Field("test", min_length=1, description="what it varies (bias, noise, ...): one figure panel each")
-    magnitude: float | None = Field(None, description="the fault magnitude (the figures' x axis)")
+    magnitude: Real | None = Field(None, description="the fault magnitude (the figures' x axis)")
 
 
 class Quick(Table):
     """``quick``: what ``--quick`` changes, for a run of a minute."""
 
-    budget: int = Field(ge=1, description="the tuning budget of a quick run")
-    seeds: int | None = Field(None, ge=1, description="keep the first N seeds of every set")
-    test: int | None = Field(None, ge=1, description="keep the first N test sets")
+    budget: Count = Field(ge=1, description="the tuning budget of a quick run")
+    seeds: Count | None = Field(None, ge=1, description="keep the first N seeds of every set")
+    test: Count | None = Field(None, ge=1, description="keep the first N test sets")
 
 
 class StudySection(TuneOptions):
@@ -86,7 +87,7 @@ class StudySection(TuneOptions):
     description: str = Field("", description="one line about it")
     base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the study file)")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides shared by every run")
-    budget: int = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller")
+    budget: Count = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller")
     controllers: list[ControllerEntry] = Field(min_length=1, description="the controllers compared")
     train: list[ScenarioSet] = Field(min_length=1, description="the training scenario sets")
     test: list[TestSet] = Field(min_length=1, description="the held-out test scenario sets")

@@ -42,15 +42,13 @@ def trial_progress(console: Console):
     )
 
 
-def prepare_folder(out: Path) -> None:
-    """Create ``out`` (marked as fuzzyftc's) or check it is one fuzzyftc wrote."""
-    from ..outputs import MARKER, check_output_folder
+def prepare_folder(out: Path, command: str = "tune") -> None:
+    """Create ``out`` for ``command`` (``tune`` or ``study``), marked as its folder, or check that it
+    is one (:func:`fuzzyftc.outputs.prepare_in_place_folder`: never a link, a file, foreign files or
+    another command's folder)."""
+    from ..outputs import prepare_in_place_folder
 
-    check_output_folder(out)
-    out.mkdir(parents=True, exist_ok=True)
-    marker = out / MARKER
-    if not marker.exists():
-        marker.write_text("written by fuzzyftc; it may replace this folder\n")
+    prepare_in_place_folder(out, command)
 
 
 def tune(

@@ -17,26 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from ..metrics import available_metrics
 from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
 from .spec import Direction, Objective, Parameter, TuneOptions, TuningError, digest, statistic
 
 #: how a metric without an output prefix combines the outputs' (or inputs') columns: ``across``
 _ACROSS: dict[str, Callable[..., np.ndarray]] = {"max": np.max, "mean": np.mean, "sum": np.sum}
-
-
-def available_metrics(scenario) -> set[str]:
-    """The metric columns (``y1.rmse``, ``u1.energy``, ...) a run of ``scenario`` reports, known
-    from its plant, controller and faults without running it."""
-    from ..controllers import get_controller
-    from ..metrics import metrics_dict, new_accumulators
-    from ..plants import get_plant
-
-    plant = get_plant(scenario.plant.name)
-    controller = get_controller(scenario.controller.kind)
-    outputs, inputs = new_accumulators(plant.q)
-    finals = {name: np.zeros(plant.q) for name in controller.final_metrics}
-    m = metrics_dict(scenario, plant, outputs, inputs, 2, None, finals)
-    return {f"{name}.{key}" for group in ("outputs", "inputs") for name, values in m[group].items() for key in values}
 
 
 def metric_columns(metric: str, columns) -> list[str]:
@@ -159,16 +145,22 @@ class TuningProblem:
         return (self.score or (lambda r: score_rows(r, self.options)))(rows)
 
     def check(self) -> None:
-        """Refuse, before any run, a parameter key or metric the training scenarios do not have:
-        each training run is validated with every parameter in the middle of its range, and each
-        objective's metrics are looked up in what that run reports."""
+        """Refuse, before any run, a parameter key, range or metric the training scenarios do not
+        have: each training run is validated with every parameter in the middle of its range, the
+        first one also with each parameter in turn at its other checked values
+        (:meth:`Parameter.checked_values`: both ends; a float at a fraction), and each objective's
+        metrics are looked up in what the runs report."""
+        if not self.runs:
+            raise TuningError(f"{self.name}: no training runs")
         middle = {p.key: p.from_unit(0.5) for p in self.parameters}
-        for raw in self.runs:
+        for j, raw in enumerate(self.runs):
             label = str(raw.get("name", "run"))
-            try:
-                scenario = validate_scenario(apply_overrides(copy.deepcopy(raw), dict(middle), label), label)
-            except ScenarioError as exc:
-                raise TuningError(str(exc)) from None
+            scenario = self._validated(raw, middle, label)
+            if j == 0:
+                for parameter in self.parameters:
+                    for what, value in parameter.checked_values()[1:]:
+                        where = f"{label}: parameter {parameter.key} = {value!r} ({what})"
+                        self._validated(raw, {**middle, parameter.key: value}, where)
             if self.score is not None:
                 continue
             names = available_metrics(scenario)
@@ -181,5 +173,10 @@ class TuningProblem:
                             f"reported by this run; it reports {', '.join(sorted(names))} "
                             f"(or without prefix: {', '.join(suffixes)})"
                         )
-        if not self.runs:
-            raise TuningError(f"{self.name}: no training runs")
+
+    @staticmethod
+    def _validated(raw: dict, values: dict, label: str):
+        try:
+            return validate_scenario(apply_overrides(copy.deepcopy(raw), dict(values), label), label)
+        except ScenarioError as exc:
+            raise TuningError(str(exc)) from None

@@ -35,8 +35,6 @@ once at the boundary (pydantic) with messages naming the key, the value and what
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import re
 from collections.abc import Callable
@@ -47,7 +45,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..campaigns.spec import CampaignError
-from ..config_types import Real
+from ..campaigns.spec import digest as digest  # what identifies a tuning problem (tuning.problem, study.run)
+from ..config_types import Count, Real
 
 Sampler = Literal["tpe", "cmaes", "nsga2", "pso", "random"]
 SAMPLERS = get_args(Sampler)
@@ -94,6 +93,10 @@ class Parameter(Table):
             raise ValueError(f"{self.key}: low = {self.low:g} must be < high = {self.high:g}")
         if self.log and not self.low > 0:
             raise ValueError(f"{self.key}: log = true needs low > 0, got {self.low:g}")
+        if not math.isfinite(self.high - self.low):
+            raise ValueError(
+                f"{self.key}: high - low = {self.high:g} - ({self.low:g}) overflows; give a range of finite width"
+            )
         if self.type == "int" and not (float(self.low).is_integer() and float(self.high).is_integer()):
             raise ValueError(f"{self.key}: an int parameter needs integer bounds, got {self.low:g} and {self.high:g}")
         return self
@@ -124,6 +127,24 @@ class Parameter(Table):
         if self.type == "int":
             return int(min(max(round(value), low), high))
         return min(max(value, low), high)
+
+    def checked_values(self) -> list[tuple[str, Any]]:
+        """``(what, value)`` checked against the scenario before any trial: the middle, both ends,
+        and for a float a value that is not a whole number (a float range on a key that takes
+        integers is refused before a sampler draws 2.5 for it); every value of a choice."""
+        if self.type == "choice":
+            return [(f"choice {j}", v) for j, v in enumerate(self.choices())]
+        low, high = self.bounds()
+        values = [
+            ("the middle of its range", self.from_unit(0.5)),
+            ("the low end of its range", low),
+            ("the high end of its range", high),
+        ]
+        if self.type == "float":
+            fractional = [v for v in map(self.from_unit, (0.5, 0.25, 0.75, 1 / 3)) if not float(v).is_integer()]
+            what = 'not a whole number; a key that takes only whole numbers needs type = "int"'
+            values += [(what, fractional[0])] if fractional else []
+        return values
 
     def to_unit(self, value) -> float:
         """The inverse of :meth:`from_unit` (a choice maps to the middle of its interval)."""
@@ -194,7 +215,7 @@ class ScenarioSet(Table):
 
     name: str = Field(min_length=1, description="its name")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base scenario")
-    seeds: list[int] | None = Field(None, description="seeds of its runs (default: the base scenario's seed)")
+    seeds: list[Count] | None = Field(None, description="seeds of its runs (default: the base scenario's seed)")
 
     @model_validator(mode="after")
     def _seeds(self):
@@ -213,12 +234,12 @@ class TuneOptions(Table):
         description="tpe, cmaes (one objective), nsga2 (Pareto fronts), "
         "pso (particle swarm, nevergrad; one objective) or random",
     )
-    batch: int = Field(8, ge=1, le=1024, description="candidates asked at once and evaluated as one batch, 1 to 1024")
-    population: int | None = Field(
+    batch: Count = Field(8, ge=1, le=1024, description="candidates asked at once and evaluated as one batch, 1 to 1024")
+    population: Count | None = Field(
         None, ge=2, le=10_000, description="population of cmaes, nsga2 and pso (default: the library's)"
     )
-    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the sampler, 0 to 2^32 - 1")
-    chunk: int = Field(16, ge=1, description="runs per Dask task, >= 1")
+    seed: Count = Field(0, ge=0, le=2**32 - 1, description="seed of the sampler, 0 to 2^32 - 1")
+    chunk: Count = Field(16, ge=1, description="runs per Dask task, >= 1")
     failure: Real = Field(
         DEFAULT_FAILURE, description="the value of a run that diverged, raised or has a non-finite metric"
     )
@@ -247,7 +268,7 @@ class TuneSection(TuneOptions):
     description: str = Field("", description="one line about it")
     base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the tuning file)")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides of the base shared by every run")
-    trials: int = Field(ge=1, le=1_000_000, description="candidates to evaluate in all, 1 to 1,000,000")
+    trials: Count = Field(ge=1, le=1_000_000, description="candidates to evaluate in all, 1 to 1,000,000")
     parameters: list[Parameter] = Field(min_length=1, description="the parameters to tune")
     scenarios: list[ScenarioSet] = Field(
         default_factory=list, description="the runs a candidate is scored on (default: the base alone)"
@@ -300,11 +321,6 @@ def read_tune_file(path: str | Path) -> tuple[TuneSection, Path]:
     """Read and validate a tuning file; returns the section and the file's folder."""
     raw = read_toml_file(path, "tuning")
     return validate(TuneFile, raw, str(path)).tune, Path(path).parent
-
-
-def digest(value) -> str:
-    """SHA-256 of a JSON-able value (sorted keys): what identifies a tuning problem."""
-    return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
 
 
 #: the statistics of :func:`statistic` other than the percentiles
