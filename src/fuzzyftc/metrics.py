@@ -206,6 +206,10 @@ def finalize(
     return per_output, per_input
 
 
+#: the metrics of an output that are a yes or no (or unknown), not a number
+YES_OR_NO = frozenset({"recovered"})
+
+
 def metrics_dict(
     scenario,
     plant,
@@ -270,7 +274,7 @@ def available_metrics(scenario, numeric: bool = False) -> set[str]:
         for group in ("outputs", "inputs")
         for name, values in m[group].items()
         for key, value in values.items()
-        if not (numeric and isinstance(value, bool))
+        if not (numeric and key in YES_OR_NO)
     }
 
 

@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .spec import CampaignError
+from .spec import CampaignError, digest
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -401,6 +401,11 @@ def read_manifest(out: str | Path) -> dict:
         Manifest.model_validate(manifest)
     except ValidationError as exc:
         raise CampaignError(format_validation_errors(str(path), exc, Manifest).splitlines()[0]) from None
+    if digest(manifest["identity"]) != manifest["campaign_hash"]:
+        raise CampaignError(
+            f"{path}: campaign_hash {manifest['campaign_hash'][:12]} is not the hash of its identity "
+            f"({digest(manifest['identity'])[:12]}): the manifest was edited or damaged; refusing to read this folder"
+        )
     return manifest
 
 

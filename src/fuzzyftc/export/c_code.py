@@ -120,7 +120,12 @@ def sampled_scenario(scenario):
     return validate_scenario(raw, scenario.name)
 
 
+MAX_PREFIX = 32  # characters: the file names (<prefix>_controller.h) and C names it starts stay short
+
+
 def check_prefix(prefix: str) -> str:
+    if len(prefix) > MAX_PREFIX:
+        raise ExportError(f"--prefix {prefix[:20]!r}... ({len(prefix)} characters): at most {MAX_PREFIX} characters")
     if not (prefix.isidentifier() and prefix.isascii() and prefix not in RESERVED and not prefix.startswith("_")):
         raise ExportError(f"--prefix {prefix!r}: must be a C identifier (letters, digits, underscores), not a keyword")
     return prefix
