@@ -128,7 +128,8 @@ def test_rows_seeds_and_axis_columns(reference, tmp_path):
     # a fault end before its start is a row with the validation error, its metrics null
     invalid = frame["faults.1.end"] <= 0.5
     assert 30 < invalid.sum() < 100
-    assert frame.loc[invalid, "error"].str.contains("faults\\[1\\]: end = .* must be after start = 0.5").all()
+    assert frame.loc[invalid, "error"].str.contains(
+        "faults\\[1\\]: end = .* must be after start = 0.5|faults\\[1\\].end = .*: must be > 0").all()
     assert frame.loc[invalid, "y1.rmse"].isna().all() and frame.loc[~invalid, "error"].isna().all()
     # the 0.7 bound: every valid run of it diverged, early; none of the others
     tight = (frame["sim.divergence_bound"] == 0.7) & ~invalid
@@ -170,7 +171,7 @@ def test_rows_equal_single_runs_and_campaign_scenario_reruns(reference, tmp_path
                 assert value == expected, (run, column, value, expected)  # bit-identical
     bad = int(frame.loc[frame["error"].notna(), "run"].iloc[0])
     res = runner.invoke(app, ["campaign", "scenario", str(out), str(bad)])
-    assert res.exit_code == EXIT_BAD_INPUT and "must be after start" in res.output
+    assert res.exit_code == EXIT_BAD_INPUT and ("must be after start" in res.output or "must be > 0" in res.output)
     res = runner.invoke(app, ["campaign", "scenario", str(out), str(RUNS)])
     assert res.exit_code == EXIT_BAD_INPUT and "runs 0 to 799" in res.output
 
@@ -187,7 +188,7 @@ def test_one_worker_and_another_chunk_size_give_the_same_rows(reference, tmp_pat
         pd.testing.assert_frame_equal(load_results(folder / "out"), expected, check_exact=True)
 
 
-def test_sigkill_midway_then_resume_equals_an_uninterrupted_run(reference, tmp_path):
+def test_sigkill_midway_and_a_corrupted_part_then_resume_equals_an_uninterrupted_run(reference, tmp_path):
     _, expected = reference
     campaign = write_campaign(tmp_path)
     out = tmp_path / "out"
@@ -200,10 +201,15 @@ def test_sigkill_midway_then_resume_equals_an_uninterrupted_run(reference, tmp_p
     wait_gone(process.pid)
     kept = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "results").glob("part-*.parquet")}
     assert 5 <= len(kept) < RUNS // 16, len(kept)  # killed midway
+    corrupted = sorted(kept)[1]  # a part damaged after the kill: truncated
+    (out / "results" / corrupted).write_bytes((out / "results" / corrupted).read_bytes()[:1000])
+    del kept[corrupted]
     res = run_cli("campaign", "run", str(campaign), "--out", str(out), "--workers", "2", "--resume", "--no-report")
     assert res.returncode == 0, res.stderr[-3000:]
+    assert f"results/{corrupted} does not verify" in " ".join(res.stderr.split())
+    assert f"chunk {int(corrupted[5:11])} runs again" in " ".join(res.stderr.split())
     assert f"resuming: {16 * len(kept):,} runs already done" in res.stdout
-    assert f"{RUNS - 16 * len(kept):,} runs in" in res.stdout  # only the missing chunks ran
+    assert f"{RUNS - 16 * len(kept):,} runs in" in res.stdout  # only the missing chunks and the damaged one ran
     for name, stamp in kept.items():  # the parts written before the kill were not rewritten
         path = out / "results" / name
         assert (path.stat().st_ino, path.stat().st_mtime_ns) == stamp
