@@ -277,6 +277,10 @@ def finalize(
     return per_output, per_input
 
 
+#: the metrics of an output that are a yes or no (or unknown), not a number
+YES_OR_NO = frozenset({"recovered"})
+
+
 def metrics_dict(
     scenario,
     plant,
@@ -324,6 +328,27 @@ def metrics_dict(
         "samples": int(samples),
         "outputs": per_output,
         "inputs": per_input,
+    }
+
+
+def available_metrics(scenario, numeric: bool = False) -> set[str]:
+    """The metric columns (``y1.rmse``, ``u1.energy``, ...) a run of ``scenario`` reports, known
+    from its plant, controller and faults without running it; ``numeric``: only those that are
+    numbers (not ``recovered``, a yes or no)."""
+    from .controllers import get_controller
+    from .plants import get_plant
+
+    plant = get_plant(scenario.plant.name)
+    controller = get_controller(scenario.controller.kind)
+    state = new_metric_state(scenario, plant.q, 0)
+    finals = {name: np.zeros(plant.q) for name in controller.final_metrics}
+    m = metrics_dict(scenario, plant, state.outputs, state.inputs, 2, None, finals)
+    return {
+        f"{name}.{key}"
+        for group in ("outputs", "inputs")
+        for name, values in m[group].items()
+        for key, value in values.items()
+        if not (numeric and key in YES_OR_NO)
     }
 
 

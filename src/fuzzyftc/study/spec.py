@@ -42,6 +42,7 @@ from typing import Any
 
 from pydantic import Field, field_validator, model_validator
 
+from ..config_types import Count, Real
 from ..tuning.spec import Constraint, Parameter, ScenarioSet, Table, TuneOptions, read_toml_file, validate
 
 #: what a controller entry may set or tune: the controller and its design (fuzzy sets, filter);
@@ -113,17 +114,17 @@ class TestSet(WorldSet):
     """One ``[[study.test]]`` entry: a scenario set with its family and fault magnitude."""
 
     family: str = Field("test", min_length=1, description="what it varies (bias, noise, ...): one figure panel each")
-    magnitude: float | None = Field(None, description="the fault magnitude (the figures' x axis)")
+    magnitude: Real | None = Field(None, description="the fault magnitude (the figures' x axis)")
 
 
 class Quick(Table):
     """``quick``: what ``--quick`` changes, for a run of a minute."""
 
-    budget: int = Field(ge=1, description="the tuning budget of a quick run")
-    seeds: int | None = Field(None, ge=1, description="keep the first N seeds of every set")
-    test: int | None = Field(None, ge=1, description="keep the first N test sets")
-    tuning_seeds: int | None = Field(None, ge=1, le=100, description="tuning seeds of a quick run")
-    pareto_points: int | None = Field(None, ge=0, le=100, description="test-set Pareto candidates of a quick run")
+    budget: Count = Field(ge=1, description="the tuning budget of a quick run")
+    seeds: Count | None = Field(None, ge=1, description="keep the first N seeds of every set")
+    test: Count | None = Field(None, ge=1, description="keep the first N test sets")
+    tuning_seeds: Count | None = Field(None, ge=1, le=100, description="tuning seeds of a quick run")
+    pareto_points: Count | None = Field(None, ge=0, le=100, description="test-set Pareto candidates of a quick run")
 
 
 class StudySection(TuneOptions):
@@ -133,8 +134,8 @@ class StudySection(TuneOptions):
     description: str = Field("", description="one line about it")
     base: str = Field(min_length=1, description="a preset name or a scenario file (relative to the study file)")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides shared by every run")
-    budget: int = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller and tuning seed")
-    tuning_seeds: int = Field(
+    budget: Count = Field(ge=1, le=10_000_000, description="simulated runs of tuning per controller and tuning seed")
+    tuning_seeds: Count = Field(
         3, ge=1, le=100, description="each controller is tuned once per sampler seed seed, seed + 1, ... (the spread)"
     )
     settling_time: float | None = Field(
@@ -144,7 +145,7 @@ class StudySection(TuneOptions):
         None,
         description="what a deployable controller meets on the test runs (default: the tuning constraints)",
     )
-    pareto_points: int = Field(
+    pareto_points: Count = Field(
         6, ge=0, le=100, description="feasible Pareto-front trials per controller also run on the test set"
     )
     controllers: list[ControllerEntry] = Field(min_length=1, description="the controllers compared")
