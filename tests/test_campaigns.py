@@ -5,8 +5,10 @@ metrics; errors and divergence are rows; bad campaign files are refused naming t
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -20,6 +22,7 @@ from fuzzyftc.campaigns import load_plan, load_results, read_manifest
 from fuzzyftc.cli import EXIT_BAD_INPUT, app
 from fuzzyftc.scenarios.loader import validate_scenario
 
+ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 FUZZYFTC = [str(BIN / "fuzzyftc")]
 runner = CliRunner()
@@ -361,3 +364,160 @@ def test_the_example_campaign_plans_1000_runs():
     assert plan.axis_keys == ["faults.0.value", "controller.kind", "faults.0.start"]
     starts = [plan.run_point(i).values["faults.0.start"] for i in range(0, 1000, 37)]
     assert all(3.0 <= s < 8.0 for s in starts) and len(set(starts)) == len(starts)
+
+
+# -- the Dask cluster: scheduler addresses, the local dashboard, Ctrl-C (campaigns.cluster) ----------
+def one_line_on_stderr(stderr: str) -> str:
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in stderr, stderr[-3000:]
+    return lines[0]
+
+
+SMALL_CAMPAIGN = '[campaign]\nbase = "paper-case1"\nseed = 1\nreplications = 2\nset = { "sim.T" = 0.5 }\n'
+
+
+@pytest.mark.parametrize("address", ["bogus", "tcp://", "inproc://x", "ucx://host:8786", "http://host:8786",
+                                     "tcp://host:99999", "tcp://:8786", "tcp://host:port"])
+def test_a_scheduler_address_that_cannot_be_one_is_one_line_and_exit_2(tmp_path, address):
+    """Before: Dask's tracebacks (ValueError, TypeError) and exit 1; now refused as the option is
+    read, before any folder is made, for the three commands that take it."""
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(SMALL_CAMPAIGN)
+    for args in (["campaign", "run", str(campaign)], ["tune", str(ROOT / "examples" / "tune_pd_lqr.toml")],
+                 ["study", str(ROOT / "studies" / "default.toml"), "--quick"]):
+        res = runner.invoke(app, [*args, "--out", str(tmp_path / "out"), "--scheduler", address])
+        assert res.exit_code == EXIT_BAD_INPUT, (args, res.output)
+        lines = res.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: --scheduler {address!r}: "), res.output
+        assert "tcp://HOST:PORT" in lines[0]
+        assert not (tmp_path / "out").exists()
+
+
+def _listen(reply: bytes | None = None):
+    """A socket on a free port of this machine that accepts every connection and then sends
+    ``reply`` and closes it, or (None) stays silent; returns ``(address, stop)``."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(16)
+    accepted = []
+
+    def serve():
+        while True:
+            try:
+                connection, _ = server.accept()
+            except OSError:  # closed by stop()
+                return
+            accepted.append(connection)
+            if reply is not None:
+                connection.sendall(reply)
+                connection.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+
+    def stop():
+        server.close()
+        for connection in accepted:
+            connection.close()
+
+    return f"tcp://127.0.0.1:{server.getsockname()[1]}", stop
+
+
+@pytest.mark.parametrize("reply, message", [
+    (None, "no answer from a Dask scheduler within 2 s (distributed.comm.timeouts.connect)"),
+    (b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n", "tcp://127.0.0.1:"),
+])
+def test_a_scheduler_that_is_silent_or_not_dask_is_one_line_within_the_timeout(tmp_path, reply, message):
+    """An address that accepts and says nothing hung `campaign run` for ever (Dask's client waits
+    for the handshake without a limit); now it is one line once Dask's connect timeout is over."""
+    address, stop = _listen(reply)
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(SMALL_CAMPAIGN)
+    try:
+        res = subprocess.run([*FUZZYFTC, "campaign", "run", str(campaign), "--out", str(tmp_path / "out"),
+                              "--scheduler", address], capture_output=True, text=True, timeout=120,
+                             env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"})
+    finally:
+        stop()
+    assert res.returncode == EXIT_BAD_INPUT, res.stderr[-3000:]
+    line = one_line_on_stderr(res.stderr)
+    assert line.startswith(f"error: --scheduler {address}: ") and message in line, line
+
+
+def test_the_local_dashboard_listens_on_this_machine_only_on_a_free_port(recwarn):
+    """Before: ``dashboard_address=":8787"``, every interface, and Dask's "Port 8787 is already in
+    use" warning whenever another cluster had it (held here, if it is free)."""
+    import psutil
+
+    from fuzzyftc.campaigns.cluster import dask_client
+
+    holder = socket.socket()
+    try:
+        holder.bind(("", 8787))
+        holder.listen(1)
+    except OSError:  # another cluster has it: in use all the same
+        pass
+    try:
+        with dask_client(workers=1) as client:
+            link = client.dashboard_link
+            port = int(link.split(":")[2].split("/")[0])
+            listening = [c.laddr for c in psutil.Process().net_connections(kind="inet")
+                         if c.status == psutil.CONN_LISTEN and c.laddr.port == port]
+    finally:
+        holder.close()
+    assert link.startswith("http://127.0.0.1:") and port != 8787
+    assert listening and all(address.ip == "127.0.0.1" for address in listening), listening
+    assert not [w for w in recwarn if "already in use" in str(w.message)]
+
+
+def test_dashboard_none_serves_no_dashboard_and_a_bad_address_is_one_line(tmp_path, recwarn):
+    import urllib.error
+    import urllib.request
+
+    from fuzzyftc.campaigns import RunEvaluator
+
+    with RunEvaluator(workers=1, dashboard=None) as evaluator:
+        assert evaluator.dashboard is None
+        with pytest.raises(urllib.error.HTTPError, match="404"):  # the scheduler's health routes only
+            urllib.request.urlopen(evaluator.client.dashboard_link, timeout=30)
+    assert not [w for w in recwarn if "already in use" in str(w.message)]
+    res = runner.invoke(app, ["campaign", "run", str(tmp_path / "c.toml"), "--dashboard", "nowhere"])
+    assert res.exit_code == EXIT_BAD_INPUT and res.output.startswith("error: --dashboard 'nowhere': expected HOST:PORT")
+
+
+# Ctrl-C as in a terminal, to the whole process group (the command and its Dask workers); SIGINT set
+# to Python's handler first, as a test runner's worker may start its children with SIGINT ignored
+INTERRUPTIBLE = [sys.executable, "-c", "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                 "from fuzzyftc.cli import main; main()"]
+
+
+@pytest.mark.parametrize("command", ["campaign", "tune", "study"])
+def test_ctrl_c_is_one_line_and_exit_130_without_the_workers_tracebacks(tmp_path, command):
+    """Each Dask worker printed a KeyboardInterrupt traceback of about 30 lines, and `campaign run`
+    exited 1; now the workers ignore SIGINT, the command stops its cluster and prints one line."""
+    out = tmp_path / "out"
+    if command == "campaign":
+        path = tmp_path / "long.toml"
+        path.write_text('[campaign]\nbase = "paper-case3"\nseed = 1\nreplications = 40\nchunk = 1\n'
+                        'set = { "sim.T" = 400.0 }\n')
+        args, started = ["campaign", "run", str(path), "--no-report"], lambda: list(out.glob("results/part-*"))
+    elif command == "tune":
+        args, started = ["tune", str(ROOT / "examples" / "tune_pd_lqr.toml")], lambda: (out / "tuning.db").exists()
+    else:
+        args, started = ["study", str(ROOT / "studies" / "default.toml"), "--quick"], lambda: (out / "study.db").exists()
+    process = subprocess.Popen([*INTERRUPTIBLE, *args, "--out", str(out), "--workers", "2"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not started():
+            assert process.poll() is None, process.communicate()[1][-3000:]
+            assert time.monotonic() < deadline, "the command never started its runs"
+            time.sleep(0.05)
+        time.sleep(0.5)  # runs in flight on the workers
+        os.killpg(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    wait_gone(process.pid)
+    assert process.returncode == 130, stderr[-3000:]
+    assert one_line_on_stderr(stderr).startswith("error: interrupted")

@@ -5,12 +5,20 @@ command) and drive it with Playwright; the functions that drive the page are sha
 benchmarks/explore_latency.py.
 """
 
+import asyncio
+import concurrent.futures
+import gc
 import json
 import math
 import re
 import statistics
 import sys
+import threading
+import time
 import tomllib
+import urllib.error
+import urllib.request
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +31,15 @@ from typer.testing import CliRunner
 import fuzzyftc
 from fuzzyftc.cli import app
 from fuzzyftc.controllers import SWITCHING, controller_kinds, get_controller
-from fuzzyftc.explore.app import Explorer, message_key
+from fuzzyftc.explore import app as explore_app
+from fuzzyftc.explore.app import MAX_COST, Explorer, message_key
+from fuzzyftc.explore.server import make_server
 from fuzzyftc.explore.controls import NumberSlider, field_kind, read_text, slider_bounds, toml_text
 from fuzzyftc.explore.figures import MAX_POINTS, EightPanels, data_extent, envelope, run_columns
 from fuzzyftc.metrics import to_json_ready
 from fuzzyftc.scenarios import model
 from fuzzyftc.scenarios.loader import parse_overrides, read_scenario
+from fuzzyftc.simulation.engine import estimated_cost
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
 import explore_latency as driver  # noqa: E402
@@ -118,6 +129,34 @@ def test_edits_are_validated_by_the_schema_and_kinds_bring_their_fields():
     explorer.controls[("A", "faults.0.rate")].widget.value = "0.25"
     assert explorer.valid["A"].faults[0].rate == 0.25 and explorer.slots[("A", "faults.0")].message.object == ""
     assert message_key("faults[0].rho = 'x': ...") == "faults.0.rho"
+
+
+#: 30 Gaussian sets on each of the four states: 810,000 rules per subsystem (the issue's frozen tab)
+THIRTY_SETS = [round(float(c), 3) for c in np.linspace(-3.5, 3.5, 30)]
+
+
+def test_a_run_beyond_the_cost_bound_is_refused_naming_the_key():
+    """One run of 20,000 steps of 810,000 rules (53 s of the server's loop before) is refused
+    before it starts, the message beside sim.T; 2,000 steps of them are allowed (and run on
+    the long runs' threads)."""
+    _, raw = read_scenario("paper-case3")
+    costly = {**raw, "fuzzy": {**raw["fuzzy"], "centers": THIRTY_SETS}, "sim": {**raw["sim"], "T": 200.0}}
+    assert estimated_cost(validate(costly)) > MAX_COST
+    explorer = Explorer(costly, compare=None)
+    assert explorer.valid["A"] is None and explorer.results["A"] is None  # nothing ran
+    message = explorer.controls[("A", "sim.T")].message.object
+    assert "sim.T = 200: 20,000 steps, 1,620,000 fuzzy rules (fuzzy.centers)" in message, message
+    assert "the explorer runs at most 4e+10" in message and "use fewer fuzzy sets" in message
+    assert "sim.T = 200" in explorer.general.message.object  # also listed above the plots
+    shorter = {**costly, "sim": {**raw["sim"], "T": 20.0}}
+    assert explore_app.QUICK_COST < estimated_cost(validate(shorter)) <= MAX_COST
+    assert Explorer(shorter, compare=None).valid["A"] is not None
+
+
+def validate(raw):
+    from fuzzyftc.scenarios.loader import validate_scenario
+
+    return validate_scenario(raw)
 
 
 def test_explore_refuses_bad_input_before_serving():
@@ -347,6 +386,34 @@ def test_a_long_run_shows_progress_and_can_be_cancelled(browser, explorer_url):
     page.close()
 
 
+def test_a_tabs_costly_run_does_not_hold_up_another_tab(browser, explorer_url):
+    """Tab 1 starts a run of 810,000 rules x 6,000 steps (tens of seconds); tab 2 opens and gets
+    the runs of an edit drawn while tab 1's run is still going (before, the run held the
+    server's loop, and tab 2 waited for its end)."""
+    first = driver.open_explorer(browser, explorer_url)
+    driver.open_section(first, "sim")
+    y1_first = driver.source_column(first, "trace-A", "y1")[-1]
+    _set_number(first, "sim.T", 60)  # 6,000 steps of the paper's 625 rules: a quick run
+    _wait_for_new_data(first, y1_first)
+    driver.open_section(first, "fuzzy")
+    box = first.locator(".explore-a-fuzzy-centers input").first
+    box.fill(str(THIRTY_SETS))
+    box.press("Enter")
+    first.locator(".explore-status").get_by_text("running A").wait_for(timeout=30_000)
+    second = driver.open_explorer(browser, explorer_url)
+    y1_second = driver.source_column(second, "trace-A", "y1")[-1]
+    _set_number(second, "faults.0.value", 1.0)
+    _wait_for_new_data(second, y1_second)
+    expected = fuzzyftc.simulate(fuzzyftc.load_scenario("paper-case3", {"faults.0.value": 1.0}))
+    assert np.array_equal(driver.source_column(second, "trace-A", "y1"), run_columns(expected)["y1"])
+    # the order: tab 2's runs were drawn while tab 1's run was still going
+    assert first.locator(".explore-status").get_by_text("running A").is_visible()
+    first.locator(".explore-cancel button").click()
+    first.locator(".explore-status").get_by_text("cancelled at t =").wait_for(timeout=60_000)
+    first.close()
+    second.close()
+
+
 def test_update_latency_is_measured_and_printed(browser, explorer_url):
     page = driver.open_explorer(browser, explorer_url)
     latencies = driver.measure_latency(page, repeats=6)
@@ -385,3 +452,88 @@ def test_ranges_are_fitted_on_the_server_as_bokehs_datarange1d_pads_them():
     panels.fit_ranges()  # fitted again
     assert y_range.end == pytest.approx(max(result.x[:, 0].max(), result.yd[:, 0].max()) + 0.05 * (
         max(result.x[:, 0].max(), result.yd[:, 0].max()) - min(result.x[:, 0].min(), result.yd[:, 0].min())))
+
+
+# -- the server's sessions and hosts (a server in this process, whose sessions can be looked at) ----
+@pytest.fixture()
+def served(monkeypatch):
+    """``(server, explorers)``: an explorer server on a free port, run on a thread of this process,
+    that discards a session 0.2 s after its last connection; ``explorers`` holds a weak reference
+    to every Explorer its sessions made."""
+    explorers: list[weakref.ref] = []
+    plain_init = Explorer.__init__
+
+    def recording_init(self, *args, **kwargs):
+        plain_init(self, *args, **kwargs)
+        explorers.append(weakref.ref(self))
+
+    monkeypatch.setattr(Explorer, "__init__", recording_init)
+    _, raw = read_scenario("paper-case3")
+    started: concurrent.futures.Future = concurrent.futures.Future()
+
+    def serve():
+        asyncio.set_event_loop(asyncio.new_event_loop())
+        server = make_server(raw, port=0, check_unused_sessions_milliseconds=200,
+                             unused_session_lifetime_milliseconds=200)
+        server.start()
+        started.set_result(server)
+        server.io_loop.start()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    server = started.result(timeout=60)
+    yield server, explorers
+    server.io_loop.add_callback(lambda: (server.stop(), server.io_loop.stop()))
+    thread.join(timeout=30)
+
+
+def _on_loop(server, function):
+    """``function()`` called on the server's own loop (its sessions change there)."""
+    done: concurrent.futures.Future = concurrent.futures.Future()
+    server.io_loop.add_callback(lambda: done.set_result(function()))
+    return done.result(timeout=30)
+
+
+def _get(url, host=None):
+    """``(status, body)`` of a GET of ``url``, with another ``Host`` header if given."""
+    request = urllib.request.Request(url, headers={"Host": host} if host else {})
+    try:
+        with urllib.request.urlopen(request, timeout=60) as response:
+            return response.status, response.read().decode()
+    except urllib.error.HTTPError as error:
+        return error.code, error.read().decode()
+
+
+def test_a_sessions_explorer_is_released_when_the_session_ends(served, browser):
+    """Three GETs of the page (sessions whose page never connects) and a tab opened and closed:
+    once the server has discarded their sessions, nothing keeps their Explorers (before, Panel's
+    registry of JavaScript links kept each one, 9 to 12 MB, for good)."""
+    server, explorers = served
+    url = f"http://localhost:{server.port}/"
+    for _ in range(3):
+        assert _get(url)[0] == 200
+    page = driver.open_explorer(browser, url)
+    page.close()
+    assert len(explorers) >= 4  # (a browser may make one more session as it loads the page)
+    deadline = time.monotonic() + 120
+    while _on_loop(server, lambda: len(server.get_sessions("/"))) or any(ref() is not None for ref in explorers):
+        assert time.monotonic() < deadline, (
+            f"{len(server.get_sessions('/'))} sessions, {sum(ref() is not None for ref in explorers)} explorers left")
+        time.sleep(0.2)
+        _on_loop(server, gc.collect)
+    assert all(ref() is None for ref in explorers)
+
+
+def test_requests_for_another_host_are_refused(served):
+    """Only the served host name: a request whose Host header names another one (a page that
+    made a name of its own resolve here) is refused before a session is made."""
+    server, explorers = served
+    url = f"http://localhost:{server.port}/"
+    for host in ("evil.example", f"evil.example:{server.port}", f"localhost.evil.example:{server.port}",
+                 f"localhost:{server.port + 1}"):
+        status, body = _get(url, host)
+        assert status == 403 and f"localhost:{server.port} only" in body, (host, status, body[:200])
+        assert _get(f"http://localhost:{server.port}/ws", host)[0] == 403  # the websocket's address too
+    assert explorers == [] and _on_loop(server, lambda: len(server.get_sessions("/"))) == 0
+    status, body = _get(url)  # the served name: the page
+    assert status == 200 and "fuzzyftc explore" in body and len(explorers) == 1

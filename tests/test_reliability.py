@@ -67,8 +67,8 @@ def dividing_module(tmp_path):
 
 
 def test_1_plant_error_stops_the_run_and_is_reported(tmp_path, dividing_module):
-    """A plant that divides by a parameter set to 0: the compiled callback can only print the
-    ZeroDivisionError; the loop sees the output it did not write and stops the run."""
+    """A plant that divides by a parameter set to 0: the compiled callback cannot pass the
+    ZeroDivisionError on; the loop sees the output it did not write and stops the run."""
     out = tmp_path / "o"
     res = invoke("run", "paper-case1", "--module", dividing_module, "--out", out, "--set", "plant.name=dividing",
                  "--set", "plant.params.c=0.0", "--set", "fuzzy.states=['x11', 'x12']", "--set", "sim.T=1")
@@ -77,6 +77,23 @@ def test_1_plant_error_stops_the_run_and_is_reported(tmp_path, dividing_module):
     assert metrics["outcome"] == "plant_error" and metrics["valid"] is False and metrics["bounded"] is False
     assert "unwritten" in metrics["failure"]
     assert metrics["samples"] == 0 and metrics["outputs"]["y1"]["rmse"] is None
+
+
+def test_1_a_plant_that_raises_prints_only_the_clean_error(tmp_path, dividing_module):
+    """Before, Numba's "Exception ignored in: '<numba.core.cpu.CPUContext>'" and its traceback came
+    on stderr before the one-line error; now stderr is that line, and it names the exception."""
+    res = subprocess.run([str(Path(sys.executable).parent / "fuzzyftc"), "run", "paper-case1", "--module", str(dividing_module),
+                          "--out", str(tmp_path / "o"), "--set", "plant.name=dividing", "--set", "plant.params.c=0.0",
+                          "--set", "fuzzy.states=['x11', 'x12']", "--set", "sim.T=1"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == EXIT_PLANT_ERROR, res.stderr
+    assert res.stderr.strip().splitlines() == [
+        "error: paper-case1: plant 'dividing': its dynamics function failed at t = 0 s (RK4 stage 0): it raised "
+        f"ZeroDivisionError: division by zero, leaving out[0] (the rate of x12) unwritten; outputs written up to "
+        f"then in {tmp_path / 'o'}, marked invalid"
+    ]
+    failure = json.loads((tmp_path / "o" / "metrics.json").read_text())["failure"]
+    assert "raised ZeroDivisionError: division by zero" in failure
 
 
 def test_1_plant_error_in_the_python_api():

@@ -137,6 +137,21 @@ def test_bad_tuning_files_exit_2_naming_the_key(tmp_path, edit, message):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("command", ["tune", "study"])
+def test_a_storage_that_cannot_be_opened_is_one_line(tmp_path, command):
+    """SQLAlchemy's message goes on with a line of its documentation's address (and, for some
+    errors, the statement): before, three lines on the terminal; now its first line."""
+    storage = f"sqlite:///{tmp_path / 'no-such-folder' / 'x.db'}"
+    file = EXAMPLES / "tune_pd_lqr.toml" if command == "tune" else STUDIES / "default.toml"
+    done = cli(command, str(file), "--out", str(tmp_path / "out"), "--storage", storage, "--workers", "1",
+               *(["--quick"] if command == "study" else []))
+    assert done.returncode == EXIT_BAD_INPUT, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0] == (f"error: storage {storage}: cannot be opened: OperationalError: (sqlite3.OperationalError) "
+                        "unable to open database file")
+
+
 SMALL_STUDY = """
 [study]
 name = "small"

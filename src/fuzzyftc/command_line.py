@@ -9,7 +9,7 @@ plant's function failed during the run; 130 interrupted.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -35,7 +35,47 @@ ModuleOption = Annotated[
 ]
 
 
-def fail(message: str, code: int = EXIT_BAD_INPUT):
+def _scheduler_option(address: str | None) -> str | None:
+    """``--scheduler``, checked as it is read (the campaign's, the tuning's and the study's)."""
+    from .campaigns.cluster import check_scheduler_address
+    from .scenarios import ScenarioError
+
+    try:
+        return None if address is None else check_scheduler_address(address)
+    except ScenarioError as exc:
+        fail(str(exc))
+
+
+def _dashboard_option(address: str) -> str | None:
+    """``--dashboard``, checked as it is read; ``none`` is None (no dashboard)."""
+    from .campaigns.cluster import check_dashboard_address
+    from .scenarios import ScenarioError
+
+    try:
+        return check_dashboard_address(address)
+    except ScenarioError as exc:
+        fail(str(exc))
+
+
+SchedulerOption = Annotated[
+    str | None,
+    typer.Option(
+        callback=_scheduler_option,
+        help="Address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (it has "
+        "distributed.comm.timeouts.connect, 30 s, to answer); default: a local cluster",
+    ),
+]
+DashboardOption = Annotated[
+    str,
+    typer.Option(
+        callback=_dashboard_option,
+        help="Local cluster: where its Dask dashboard listens, HOST:PORT (0.0.0.0:8787 for other machines too), "
+        "or none; default: this machine only, on a free port",
+    ),
+]
+
+
+def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     """Print ``error: message`` on stderr (one line, no traceback) and exit with ``code``."""
     errors.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
@@ -50,6 +90,7 @@ def import_modules_or_fail(modules) -> tuple[str, ...]:
     is one line and exit code 2.
     """
     from .modules import import_user_module
+    from .scenarios.loader import exception_line
 
     specs = tuple(str(Path(m).resolve()) if m.endswith(".py") else m for m in modules or [])
     for spec in specs:
@@ -64,6 +105,5 @@ def import_modules_or_fail(modules) -> tuple[str, ...]:
         except KeyboardInterrupt:
             raise
         except BaseException as exc:  # a user's module: report what it raised, without a traceback
-            message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-            fail(f"--module {spec}: importing it failed: {type(exc).__name__}: {message}")
+            fail(f"--module {spec}: importing it failed: {exception_line(exc)}")
     return specs

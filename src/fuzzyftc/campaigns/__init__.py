@@ -12,7 +12,7 @@ A list of runs built elsewhere (a tuner's candidates) runs on the same cluster t
 :class:`RunEvaluator` (:mod:`.evaluate`), which returns their metric rows.
 
 The modules: :mod:`.spec` (the campaign file), :mod:`.plan` (runs, seeds, scenarios),
-:mod:`.run` (Dask execution), :mod:`.storage` (Parquet parts and the manifest),
+:mod:`.run` (Dask execution), :mod:`.cluster` (the Dask cluster), :mod:`.storage` (Parquet parts and the manifest),
 :mod:`.report` (the HTML report), :mod:`.evaluate` (lists of runs), :mod:`.cli` (``fuzzyftc campaign ...``).
 """
 

@@ -1,7 +1,8 @@
 """``fuzzyftc campaign run | report | scenario``: the campaign commands (a Typer sub-app).
 
 Exit codes as for the other commands: 2 for bad input (a campaign file, a folder of another
-campaign, a run index out of range), 1 for a campaign that stopped on a failed chunk.
+campaign, a run index out of range, a scheduler that does not answer), 1 for a campaign that
+stopped on a failed chunk, 130 interrupted (Ctrl-C; ``--resume`` continues).
 """
 
 from __future__ import annotations
@@ -13,7 +14,18 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from ..command_line import EXIT_BAD_INPUT, EXIT_FAILED, console, errors, fail, import_modules_or_fail
+from ..command_line import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    DashboardOption,
+    SchedulerOption,
+    console,
+    errors,
+    fail,
+    import_modules_or_fail,
+)
+from .cluster import DEFAULT_DASHBOARD
 
 campaign_app = typer.Typer(no_args_is_help=True, help="Campaigns: many seeded runs on Dask, resumable, reported.")
 
@@ -52,10 +64,8 @@ def _progress_bar():
 def run_command(
     file: Annotated[Path, typer.Argument(help="The campaign file (TOML with a [campaign] table)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The results folder")] = Path("out/campaign"),
-    scheduler: Annotated[
-        str | None,
-        typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786; default: a local cluster"),
-    ] = None,
+    scheduler: SchedulerOption = None,
+    dashboard: DashboardOption = DEFAULT_DASHBOARD,
     workers: Annotated[
         int | None,
         typer.Option(
@@ -115,7 +125,14 @@ def run_command(
 
     try:
         progress = run_campaign(
-            plan, out, scheduler=scheduler, workers=workers, resume=resume, on_start=on_start, on_chunk=on_chunk
+            plan,
+            out,
+            scheduler=scheduler,
+            workers=workers,
+            resume=resume,
+            dashboard=dashboard,
+            on_start=on_start,
+            on_chunk=on_chunk,
         )
     except CampaignError as exc:
         bar.stop()
@@ -125,7 +142,7 @@ def run_command(
         fail(
             f"interrupted; the chunks written are kept: continue with "
             f"fuzzyftc campaign run {file} --out {out} --resume",
-            EXIT_FAILED,
+            EXIT_INTERRUPTED,
         )
     bar.stop()
     if progress.done_runs:

@@ -27,6 +27,8 @@ from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from typing import TYPE_CHECKING, Any
 
+from .cluster import DEFAULT_DASHBOARD, dask_client
+
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
@@ -97,7 +99,7 @@ def simulate_runs(
 
 class RunEvaluator:
     """Runs lists of scenarios on a Dask cluster, one task per chunk; a context manager that
-    starts the cluster (:func:`fuzzyftc.campaigns.run.dask_client`) once for every batch.
+    starts the cluster (:func:`fuzzyftc.campaigns.cluster.dask_client`) once for every batch.
 
     Parameters
     ----------
@@ -111,6 +113,9 @@ class RunEvaluator:
         Modules or ``.py`` files that register plants or controllers, imported on every worker.
     client : distributed.Client, optional
         A client to use instead of starting one (it is not closed).
+    dashboard : str or None
+        LocalCluster: where its Dask dashboard listens (``HOST:PORT``; default: this machine
+        only, a free port; None: no dashboard).
     """
 
     def __init__(
@@ -121,19 +126,19 @@ class RunEvaluator:
         chunk: int = DEFAULT_CHUNK,
         modules: tuple[str, ...] = (),
         client=None,
+        dashboard: str | None = DEFAULT_DASHBOARD,
     ):
         if chunk < 1:
             raise ValueError(f"chunk = {chunk}: must be >= 1")
         self.scheduler, self.workers, self.chunk, self.modules = scheduler, workers, chunk, tuple(modules)
         self.client = client
+        self.dashboard_address = dashboard
         self._stack = ExitStack()
         self.simulated = 0  # runs this evaluator has sent to the engine
 
     def __enter__(self) -> RunEvaluator:
         if self.client is None:
-            from .run import dask_client
-
-            self.client = self._stack.enter_context(dask_client(self.scheduler, self.workers))
+            self.client = self._stack.enter_context(dask_client(self.scheduler, self.workers, self.dashboard_address))
         return self
 
     def __exit__(self, *exc) -> None:
@@ -142,6 +147,8 @@ class RunEvaluator:
     @property
     def dashboard(self) -> str | None:
         """The Dask dashboard's address, or None."""
+        if self.scheduler is None and self.dashboard_address is None:
+            return None  # a local cluster without one
         return getattr(self.client, "dashboard_link", None)
 
     def evaluate(self, raws: Sequence[dict], measure: Callable[[Any], dict] | None = None) -> pd.DataFrame:

@@ -10,20 +10,18 @@ the chunk index only), so Dask reruns a chunk whose worker died on another worke
 
 By default the campaign starts an embedded ``LocalCluster``: one worker process per core, one
 thread each. ``scheduler="tcp://host:8786"`` uses an existing cluster (``dask scheduler`` and
-``dask worker`` started separately, see docs/campaigns.md).
+``dask worker`` started separately, see docs/campaigns.md). :mod:`.cluster` makes either.
 """
 
 from __future__ import annotations
 
-import logging
-import os
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .cluster import DEFAULT_DASHBOARD, dask_client
 from .spec import CampaignError
 from .storage import ResultStore
 
@@ -91,35 +89,6 @@ class CampaignProgress:
         return self.diverged + self.errors
 
 
-@contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None):
-    """A ``distributed.Client``: on an existing scheduler (waiting for ``workers`` to join), or on
-    an embedded ``LocalCluster`` of ``workers`` processes (default: one per core), one thread each."""
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
-            raise CampaignError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
-        try:
-            client.wait_for_workers(workers or 1, timeout=120)
-        except TimeoutError:
-            client.close()
-            raise CampaignError(f"--scheduler {scheduler}: fewer than {workers or 1} workers joined in 120 s") from None
-        with client:
-            yield client
-        return
-    n = workers or os.cpu_count() or 1
-    with (
-        LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR, dashboard_address=":8787"
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        yield client
-
-
 def _in_flight(threads: int) -> int:
     """Tasks to keep submitted: two per worker thread (one running, one queued behind it, so that
     no worker waits for the client) and two spare; bounded, so memory does not grow with runs."""
@@ -133,6 +102,7 @@ def run_campaign(
     scheduler: str | None = None,
     workers: int | None = None,
     resume: bool = False,
+    dashboard: str | None = DEFAULT_DASHBOARD,
     on_start: Callable[[CampaignProgress], None] | None = None,
     on_chunk: Callable[[CampaignProgress, int], None] | None = None,
 ) -> CampaignProgress:
@@ -151,6 +121,9 @@ def run_campaign(
         this many workers have joined (default 1).
     resume : bool
         Continue a stopped campaign: compute only the chunks without a part.
+    dashboard : str or None
+        LocalCluster: where its Dask dashboard listens (``HOST:PORT``; default: this machine
+        only, a free port; None: no dashboard).
     on_start, on_chunk : callable, optional
         Called once the cluster is up, and after each part is written (with its run count).
 
@@ -175,8 +148,8 @@ def run_campaign(
             on_start(progress)
         return progress
     start = time.perf_counter()
-    with dask_client(scheduler, workers) as client:
-        progress.dashboard = client.dashboard_link
+    with dask_client(scheduler, workers, dashboard) as client:
+        progress.dashboard = client.dashboard_link if scheduler or dashboard else None
         progress.workers = sum(client.nthreads().values())
         if on_start:
             on_start(progress)

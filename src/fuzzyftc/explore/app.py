@@ -6,9 +6,13 @@ after every edit applies it as ``fuzzyftc run --set KEY=VALUE`` would
 :func:`~fuzzyftc.scenarios.loader.validate_scenario`). While the mapping is invalid the schema's
 messages stand beside the keys they name and the plots keep showing the last valid scenario;
 once it validates, run A (the scenario's controller) and run B (the same scenario with the
-second controller) start on worker threads (the compiled loop releases the GIL), with their
-progress shown and a button to cancel them, and their results replace the plotted data, the
-metrics table and what the export buttons write.
+second controller) start on worker threads (the compiled loop releases the GIL), never on the
+server's event loop that every tab shares: a run's cost is estimated before it starts
+(:func:`~fuzzyftc.simulation.engine.estimated_cost`) and refused above ``MAX_COST``; cheap runs
+go to threads of their own (``QUICK_COST``), so that one tab's long runs never hold up another
+tab's edits. Long runs show their progress and a button that cancels them. The results replace
+the plotted data, the metrics table and what the export buttons write. When the tab's session
+ends, its runs are cancelled and what Panel keeps for its widgets is released.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import os
 import re
 import threading
 from collections import defaultdict
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 from typing import Any, cast, get_args, get_origin
 
@@ -35,9 +39,9 @@ from ..plants import get_plant
 from ..scenarios.loader import ScenarioError, apply_overrides, dump_scenario, scenario_to_dict, validate_scenario
 from ..scenarios.model import ACTUATOR_FAULT_FIELDS, ActuatorFaultConfig, Scenario
 from ..simulation import RunControl
-from ..simulation.engine import compile_scenario, run_compiled
+from ..simulation.engine import compile_scenario, estimated_cost, run_compiled
 from ..simulation.result import metrics_row
-from .controls import FieldControl, MessageSlot, field_default, make_control, message_pane
+from .controls import FieldControl, MessageSlot, field_default, make_control, message_pane, release_links
 from .figures import EightPanels
 
 LABEL = "scenario"  # what the schema's messages start with ("scenario: sim.T = ...")
@@ -53,9 +57,13 @@ NEW_ITEMS = {
 KIND_FIELDS: dict[type[BaseModel], dict[str, tuple[set[str], set[str]]]] = {ActuatorFaultConfig: ACTUATOR_FAULT_FIELDS}
 #: Steps a run may have here: the loop draws the disturbance of every step before it starts.
 MAX_STEPS = 10_000_000
-#: Runs of at most this many steps run while the edit's callback waits (a few milliseconds,
-#: and no hand-over between threads); longer ones run on worker threads with progress and cancel.
-INLINE_STEPS = 20_000
+#: The most one run may cost (:func:`~fuzzyftc.simulation.engine.estimated_cost`, evaluations
+#: of one fuzzy rule): 10 to 30 s of one core of the project's machine.
+MAX_COST = 40_000_000_000
+#: Runs that cost at most this (about 0.1 s; ``paper-case3`` costs 1.4e7) run on the quick
+#: threads, the others on the long ones with progress and cancel: a tab's long runs then never
+#: keep another tab's short ones waiting for a thread.
+QUICK_COST = 150_000_000
 #: Samples a run keeps; a longer run logs every d-th sample (its metrics still use every one).
 KEPT_SAMPLES = 200_000
 METRICS_CSS = """
@@ -65,17 +73,18 @@ thead th { border-bottom: 1px solid #999; }
 """
 _KEY = re.compile(r"([A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\[\d+\])*)")
 
-_pool: ThreadPoolExecutor | None = None
-_pool_lock = threading.Lock()
+_pools: dict[str, ThreadPoolExecutor] = {}
+_pools_lock = threading.Lock()
 
 
-def _workers() -> ThreadPoolExecutor:
-    """The server's threads for runs (shared by every tab)."""
-    global _pool
-    with _pool_lock:
-        if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2), thread_name_prefix="fuzzyftc-run")
-        return _pool
+def _workers(lane: str) -> ThreadPoolExecutor:
+    """The server's threads for the ``"quick"`` or the ``"long"`` runs (each shared by every tab)."""
+    with _pools_lock:
+        if lane not in _pools:
+            _pools[lane] = ThreadPoolExecutor(
+                max_workers=max(2, os.cpu_count() or 2), thread_name_prefix=f"fuzzyftc-{lane}-run"
+            )
+        return _pools[lane]
 
 
 def run_scenario(scenario: Scenario, control: RunControl | None = None):
@@ -218,6 +227,7 @@ class Explorer:
         )
         self.cancel.on_click(lambda event: self.cancel_runs())
         self._poll = pn.state.add_periodic_callback(self._show_progress, period=200, start=False)
+        self._page: Any = None  # the tab's layout, once view() made it
         self.metrics = LiveMarkup(
             css_classes=["explore-metrics"],
             sizing_mode="stretch_width",
@@ -253,7 +263,7 @@ class Explorer:
         self.section_tabs = self._build_sections()
         self._route()
         pn.state.onload(self._refresh)
-        pn.state.on_session_destroyed(lambda context: self.cancel_runs())
+        pn.state.on_session_destroyed(self._end_session)
 
     # -- building the controls from the schema ----------------------------------------------------
     def _display_value(self, target: str, key: str, info) -> Any:
@@ -290,9 +300,10 @@ class Explorer:
         return slot.holder
 
     def _forget(self, target: str, prefix: str) -> None:
+        registry: dict[tuple[str, str], Any]
         for registry in (self.controls, self.slots):
             for entry in [k for k in registry if k[0] == target and (k[1] == prefix or k[1].startswith(prefix + "."))]:
-                del registry[entry]
+                release_links(registry.pop(entry).holder)
 
     def _build_sections(self) -> list:
         """``(title, layout)`` of every section, in schema order after ``OPEN_SECTIONS``."""
@@ -455,6 +466,9 @@ class Explorer:
                 f"{LABEL}: sim.T = {scenario.sim.T:g}: sim.T / sim.dt = {scenario.sim.steps:,} steps; "
                 f"the explorer runs at most {MAX_STEPS:,}"
             ]
+        cost = estimated_cost(scenario)
+        if cost > MAX_COST:
+            return None, [_too_costly(scenario, cost)]
         return scenario, []
 
     def _validate(self) -> None:
@@ -555,12 +569,11 @@ class Explorer:
         return scenario
 
     def _start(self, labels: list[str]) -> None:
+        """Start runs ``labels`` on worker threads; their results are drawn on the server's loop
+        (without a server, before this returns)."""
         self._generation += 1
         generation = self._generation
         self.cancel_runs()
-        if max(self._valid(label).sim.steps for label in labels) <= INLINE_STEPS:
-            self._complete(generation, self._run_now(labels))
-            return
         controls = {label: RunControl() for label in labels}
         self._running = controls
         results: dict[str, Any] = {}
@@ -576,38 +589,45 @@ class Explorer:
             with lock:
                 remaining[0] -= 1
                 last = remaining[0] == 0
-            if last:
+            if last and self._doc is not None:
                 try:
                     self._doc.add_next_tick_callback(partial(self._finished, generation, results))
                 except Exception:  # the tab was closed meanwhile
                     pass
 
+        futures: list[Future] = []
+        long_runs = False
         for label in labels:
-            future = _workers().submit(run_scenario, self._valid(label), controls[label])
-            future.add_done_callback(partial(finished, label))
-        if not self._poll.running:
+            scenario = self._valid(label)
+            lane = "quick" if estimated_cost(scenario) <= QUICK_COST else "long"
+            long_runs = long_runs or lane == "long"
+            futures.append(_workers(lane).submit(run_scenario, scenario, controls[label]))
+            futures[-1].add_done_callback(partial(finished, label))
+        if self._doc is None:  # no server (the Python API, the tests): no loop to hand the results to
+            for future in futures:
+                future.exception()  # waits; what it raised is in `results`
+            self._complete(generation, results)
+        elif long_runs and not self._poll.running:
             self._poll.start()
-
-    def _run_now(self, labels: list[str]) -> dict[str, Any]:
-        """Short runs, while the edit's callback waits: one on a worker thread, the last one here."""
-        futures = {label: _workers().submit(run_scenario, self._valid(label)) for label in labels[:-1]}
-        results: dict[str, Any] = {}
-        for label in labels[-1:]:
-            try:
-                results[label] = run_scenario(self._valid(label))
-            except Exception as exc:  # a run that failed is reported, and the tab goes on
-                results[label] = exc
-        for label, future in futures.items():
-            try:
-                results[label] = future.result()
-            except Exception as exc:
-                results[label] = exc
-        return results
 
     def cancel_runs(self) -> None:
         """Stop the runs in flight at their next look (their samples so far are drawn)."""
         for control in self._running.values():
             control.cancel()
+
+    def _end_session(self, session_context) -> None:
+        """The tab's session ended: stop its runs and release what outlives its objects.
+
+        Panel keeps every widget's JavaScript links (``panel.links.Callback.registry``, a weak
+        mapping whose entries refer back to the widget; ``EditableFloatSlider`` makes one), so
+        without this every tab's controls, plots and results stayed in memory for good.
+        """
+        self.cancel_runs()
+        self._running = {}
+        if self._poll.running:
+            self._poll.stop()
+        if self._page is not None:
+            release_links(self._page)
 
     def _show_progress(self) -> None:
         if not self._running:
@@ -769,7 +789,24 @@ class Explorer:
             exports,
             sizing_mode="stretch_width",
         )
-        return pn.Row(sidebar, main, sizing_mode="stretch_width")
+        self._page = pn.Row(sidebar, main, sizing_mode="stretch_width")
+        return self._page
+
+
+def _too_costly(scenario: Scenario, cost: int) -> str:
+    """The message refusing a run whose cost is above ``MAX_COST``, naming what it is made of."""
+    parts, remedies = [f"{scenario.sim.steps:,} steps"], ["shorten sim.T", "lengthen sim.dt"]
+    if get_controller(scenario.controller.kind).uses_fuzzy:
+        parts.append(f"{get_plant(scenario.plant.name).q * scenario.fuzzy.rules:,} fuzzy rules (fuzzy.centers)")
+        remedies.append("use fewer fuzzy sets")
+    if scenario.sim.mode == "sampled":
+        parts.append(f"sim.substeps = {scenario.sim.substeps}")
+        remedies.append("fewer substeps")
+    return (
+        f"{LABEL}: sim.T = {scenario.sim.T:g}: {', '.join(parts)}: about {cost:.2g} rule evaluations; "
+        f"the explorer runs at most {MAX_COST:.2g} per run (10 to 30 s): {', '.join(remedies[:-1])} "
+        f"or {remedies[-1]}"
+    )
 
 
 def _is_model(annotation) -> bool:

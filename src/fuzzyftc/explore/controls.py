@@ -60,6 +60,24 @@ class NumberSlider(pn.widgets.EditableFloatSlider):
     _slider_widget = _ReleaseSlider
 
 
+def release_links(layout: Any) -> None:
+    """Unregister the JavaScript links and callbacks of every object in ``layout``.
+
+    Panel records them in ``panel.links.Callback.registry``, a weak mapping from each source
+    widget to its links; a link refers back to its widget (``EditableFloatSlider``'s box links to
+    its slider), so the entry, the widget and everything it reaches would stay alive after the
+    widget left the page. Called for controls that are replaced and for a tab whose session ended.
+    """
+    from panel.links import Callback, Link
+
+    for part in layout.select():
+        for link in list(Callback.registry.get(part, ())):
+            if isinstance(link, Link):
+                link.unlink()
+            else:
+                link.unwatch()
+
+
 def _unwrap(annotation: Any, metadata: list) -> tuple[Any, list, bool]:
     """``(base annotation, validators and constraints, optional)`` of a field's annotation."""
     optional = False

@@ -31,6 +31,13 @@ class ScenarioError(ValueError):
     what is allowed, in one line per problem."""
 
 
+def exception_line(exc: BaseException) -> str:
+    """``"Type: the first line of its message"``: what a library's exception says, in one line
+    (SQLAlchemy's go on with the statement and a link, some of Dask's with a traceback)."""
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
 def preset_names() -> list[str]:
     """Names of the scenarios shipped with fuzzyftc (``paper-case1`` ...)."""
     folder = resources.files("fuzzyftc.scenarios") / "presets"

@@ -88,6 +88,14 @@ class FuzzyConfig(Section):
     )
     filtered_widths: Any = Field(2.5, description="widths of the filtered control's sets")
 
+    @property
+    def rules(self) -> int:
+        """Rules of one subsystem's fuzzy system: the product of the sets of its inputs (of a
+        validated scenario, whose ``centers`` hold one list per input)."""
+        return math.prod(len(c) for c in self.centers) * (
+            len(self.filtered_centers) if self.inputs == "state+filtered" else 1
+        )
+
 
 class FilterConfig(Section):
     """``[filter]``: Butterworth low-pass ``H_L(s)`` (Fig. 1, Table 2, eq. 40; A5)."""
@@ -402,9 +410,7 @@ class Scenario(Section):
             ("filtered_widths", filtered_widths),
         ):
             set_resolved(fz, name, value)
-        rules = math.prod(len(c) for c in fz.centers) * (
-            len(fz.filtered_centers) if fz.inputs == "state+filtered" else 1
-        )
+        rules = fz.rules
         if rules > MAX_RULES and get_controller(self.controller.kind).uses_fuzzy:
             filtered = f" x {len(fz.filtered_centers)}" if fz.inputs == "state+filtered" else ""
             raise ValueError(

@@ -35,6 +35,7 @@ from ..plants import Plant, PlantArrays, get_plant
 from ..references import pack_references
 from .kernel import kernel_for
 from .lanes import LANES, LanesControl, lanes_key, run_lanes
+from .plant_errors import describe, plant_exceptions
 from .result import RunSummary, SimulationResult
 from .structures import (
     CANCEL,
@@ -319,35 +320,45 @@ def run_compiled(
         compiled.controller_data = controller.pack(scenario.controller, scenario, plant)
     compiled.runs += 1
     data = compiled.controller_data
-    n_valid = int(
-        kernel(plant.compiled_dynamics, evaluate, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status)
-    )
+    with plant_exceptions() as raised:  # what the plant's function raised: named in the failure, not printed
+        n_valid = int(
+            kernel(
+                plant.compiled_dynamics, evaluate, compiled.plant_arrays, data, loop, compiled.Z0, logs, metrics, status
+            )
+        )
     if log_every:
         finals = _final_states(compiled, final_states)
         outcome = OUTCOMES[int(status[OUTCOME])]
-        failure = _plant_error(compiled, status) if outcome == "plant_error" else None
+        failure = _plant_error(compiled, status, describe(raised)) if outcome == "plant_error" else None
         return SimulationResult.from_logs(compiled, logs, n_valid, log_every, outputs, inputs, finals, outcome, failure)
-    return summarise(compiled, n_valid, outputs, inputs, final_states, status)
+    return summarise(compiled, n_valid, outputs, inputs, final_states, status, describe(raised))
 
 
-def summarise(compiled: CompiledScenario, n_valid: int, outputs, inputs, final_states, status) -> RunSummary:
+def summarise(
+    compiled: CompiledScenario, n_valid: int, outputs, inputs, final_states, status, raised: str | None = None
+) -> RunSummary:
     """The :class:`RunSummary` of a metrics-only run from what the loop left: its samples, metric
-    accumulators, the controller's states at the last good sample and the status array."""
+    accumulators, the controller's states at the last good sample and the status array
+    (``raised``: what the plant's function raised, if the run failed by it)."""
     outcome = OUTCOMES[int(status[OUTCOME])]
-    failure = _plant_error(compiled, status) if outcome == "plant_error" else None
+    failure = _plant_error(compiled, status, raised) if outcome == "plant_error" else None
     return RunSummary.from_accumulators(
         compiled, n_valid, outputs, inputs, _final_states(compiled, final_states), outcome, failure
     )
 
 
-def _plant_error(compiled: CompiledScenario, status: np.ndarray) -> str:
+def _plant_error(compiled: CompiledScenario, status: np.ndarray, raised: str | None) -> str:
     plant = compiled.plant
     output = plant.state_names[plant.offsets[int(status[ERROR_OUTPUT])] + plant.orders[int(status[ERROR_OUTPUT])] - 1]
+    unwritten = f"out[{int(status[ERROR_OUTPUT])}] (the rate of {output})"
+    cause = (
+        f"it raised {raised}, leaving {unwritten} unwritten"
+        if raised
+        else f"it left {unwritten} unwritten (it must write every output at every call)"
+    )
     return (
         f"plant {plant.name!r}: its dynamics function failed at t = {status[ERROR_TIME]:.10g} s "
-        f"(RK4 stage {int(status[ERROR_STAGE])}): it left out[{int(status[ERROR_OUTPUT])}] (the rate of "
-        f"{output}) unwritten, because it raised an exception (a compiled callback can only print it, "
-        "as 'Exception ignored' above) or does not write every output"
+        f"(RK4 stage {int(status[ERROR_STAGE])}): {cause}"
     )
 
 
@@ -391,11 +402,34 @@ def estimated_bytes(scenario: Scenario, log_every: int) -> dict[str, int]:
     if noisy:
         parts["sensor noise draws"] = samples * noisy * 8
     if controller.uses_fuzzy:
-        fz = scenario.fuzzy
-        rules = int(np.prod([len(c) for c in fz.centers])) * (len(fz.filtered_centers) if fz.inputs != "state" else 1)
-        bases = 1 if fz.inputs == "state" else q
-        parts["fuzzy rules"] = (q + 4 * bases + 2) * rules * 8
+        bases = 1 if scenario.fuzzy.inputs == "state" else q
+        parts["fuzzy rules"] = (q + 4 * bases + 2) * scenario.fuzzy.rules * 8
     return parts
+
+
+#: One evaluation of the plant's function, with the faults, the filter and the RK4 arithmetic
+#: around it, in evaluations of one fuzzy rule of one subsystem (measured: about 0.4 us against
+#: 0.7 ns on the project's machine, docs/explorer.md)
+PLANT_EVALUATION_COST = 512
+
+
+def estimated_cost(scenario: Scenario) -> int:
+    """The work of one run of ``scenario``, in evaluations of one fuzzy rule, before it starts.
+
+    ``steps x (control-law evaluations x rules + plant evaluations x PLANT_EVALUATION_COST)``
+    per step: in continuous mode the control law and the plant are evaluated at each of the four
+    RK4 stages; in sampled mode the control law once per step and the plant at the four stages
+    of each of ``sim.substeps``. ``rules``: the fuzzy rules of every subsystem of a fuzzy
+    controller (``q x fuzzy.rules``), 0 for the others. On the project's machine one unit is
+    0.3 to 0.7 ns (``paper-case3``: 1.4e7 units, 10 ms).
+    """
+    plant = get_plant(scenario.plant.name)
+    rules = plant.q * scenario.fuzzy.rules if get_controller(scenario.controller.kind).uses_fuzzy else 0
+    sim = scenario.sim
+    continuous = sim.mode == "continuous"
+    law_evaluations = 4 if continuous else 1
+    plant_evaluations = 4 if continuous else 4 * sim.substeps
+    return sim.steps * (law_evaluations * rules + plant_evaluations * PLANT_EVALUATION_COST)
 
 
 def _sensor_faults_of(cfg, plant) -> range | list:
@@ -609,10 +643,13 @@ def simulate_batch(
         control = LanesControl()
         controls.add(control)
         try:
-            rows = run_lanes(group, control, expressions)
+            with plant_exceptions() as raised:
+                rows = run_lanes(group, control, expressions)
         finally:
             controls.discard(control)
-        return [summarise(compiled, *row) for compiled, row in zip(group, rows)]
+        failed = [row for row in rows if OUTCOMES[int(row[-1][OUTCOME])] == "plant_error"]
+        cause = describe(raised) if len(failed) == 1 else None  # which run raised what is known for one only
+        return [summarise(compiled, *row, raised=cause) for compiled, row in zip(group, rows)]
 
     def chunk(indices):
         """The runs ``indices``: those that share a lanes key together, the others one by one."""

@@ -29,7 +29,7 @@ STATUS_SIZE = 6
 COMPLETED, DIVERGED, CANCELLED, PLANT_ERROR = range(4)
 #: what the loop writes into the plant's outputs before each call: a NaN whose payload no
 #: arithmetic produces, so that an output still holding it afterwards was never written (the
-#: plant's function raised, which a compiled callback can only print, or skips an output)
+#: plant's function raised, which a compiled callback cannot pass on, or skips an output)
 UNWRITTEN_BITS = 0x7FF4DEADBEEF0000
 #: samples between two looks at the status array
 STATUS_EVERY = 64

@@ -14,7 +14,16 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.markup import escape
 
-from ..command_line import EXIT_FAILED, EXIT_INTERRUPTED, console, fail, import_modules_or_fail
+from ..campaigns.cluster import DEFAULT_DASHBOARD
+from ..command_line import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    DashboardOption,
+    SchedulerOption,
+    console,
+    fail,
+    import_modules_or_fail,
+)
 from ..tuning.command import prepare_folder, trial_progress
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -32,7 +41,8 @@ def study(
     ] = False,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the tuning stored in DIR/study.db")] = False,
     storage: Annotated[str | None, typer.Option(help="An Optuna database URL; default: sqlite DIR/study.db")] = None,
-    scheduler: Annotated[str | None, typer.Option(help="Address of an existing Dask scheduler")] = None,
+    scheduler: SchedulerOption = None,
+    dashboard: DashboardOption = DEFAULT_DASHBOARD,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Local cluster: worker processes (default: one per core)")
     ] = None,
@@ -82,7 +92,14 @@ def study(
 
     console.print(plan.describe(), highlight=False)
     try:
-        with RunEvaluator(scheduler=scheduler, workers=workers, chunk=plan.chunk, modules=modules) as evaluator, bar:
+        with (
+            RunEvaluator(
+                scheduler=scheduler, workers=workers, chunk=plan.chunk, modules=modules, dashboard=dashboard
+            ) as evaluator,
+            bar,
+        ):
+            if evaluator.dashboard:
+                console.print(f"Dask dashboard: {evaluator.dashboard}", highlight=False)
             result = plan.execute(url, evaluator, resume=resume, on_controller=on_controller, on_batch=on_batch)
         summary = plan.write(result, out, time.perf_counter() - started)
     except ScenarioError as exc:

@@ -14,7 +14,16 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from ..command_line import EXIT_FAILED, EXIT_INTERRUPTED, console, fail, import_modules_or_fail
+from ..campaigns.cluster import DEFAULT_DASHBOARD
+from ..command_line import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    DashboardOption,
+    SchedulerOption,
+    console,
+    fail,
+    import_modules_or_fail,
+)
 
 
 def trial_progress(console: Console):
@@ -68,9 +77,8 @@ def tune(
     trials: Annotated[
         int | None, typer.Option(min=1, help="Completed trials to reach (default: the file's tune.trials)")
     ] = None,
-    scheduler: Annotated[
-        str | None, typer.Option(help="Address of an existing Dask scheduler; default: a local cluster")
-    ] = None,
+    scheduler: SchedulerOption = None,
+    dashboard: DashboardOption = DEFAULT_DASHBOARD,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Local cluster: worker processes (default: one per core)")
     ] = None,
@@ -118,7 +126,11 @@ def tune(
         bar.update(task, completed=report.completed, best=best, rate=rate)
 
     try:
-        with RunEvaluator(scheduler=scheduler, workers=workers, chunk=spec.chunk, modules=modules) as evaluator:
+        with RunEvaluator(
+            scheduler=scheduler, workers=workers, chunk=spec.chunk, modules=modules, dashboard=dashboard
+        ) as evaluator:
+            if evaluator.dashboard:
+                console.print(f"Dask dashboard: {evaluator.dashboard}", highlight=False)
             study = run_tuning(problem, url, evaluator, target, resume=resume, on_start=on_start, on_batch=on_batch)
         bar.stop()
         best = write_outputs(problem, study, out)

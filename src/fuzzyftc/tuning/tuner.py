@@ -16,6 +16,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..scenarios.loader import exception_line
 from .optimizers import Swarm, make_sampler, optuna_distributions
 from .problem import TuningProblem
 from .spec import TuningError
@@ -51,7 +52,7 @@ def open_study(problem: TuningProblem, storage: str, resume: bool, sampler_seed:
     try:
         names = optuna.study.get_all_study_names(storage=storage)
     except Exception as exc:  # an unreachable database, a bad URL
-        raise TuningError(f"storage {storage}: cannot be opened: {type(exc).__name__}: {exc}") from None
+        raise TuningError(f"storage {storage}: cannot be opened: {exception_line(exc)}") from None
     if problem.name in names and not resume:
         raise TuningError(
             f"storage {storage} already holds a tuning study named {problem.name!r}; continue it "
