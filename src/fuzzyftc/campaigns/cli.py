@@ -2,7 +2,8 @@
 
 Exit codes as for the other commands: 2 for bad input (a campaign file, a folder of another
 campaign or in use by another process, a damaged manifest, a run index out of range, a
-``--module`` that is not the campaign's), 1 for a campaign that stopped on a failed chunk.
+``--module`` that is not the campaign's, a scheduler that does not answer), 1 for a campaign
+that stopped on a failed chunk, 130 interrupted (Ctrl-C; ``--resume`` continues).
 
 Reading a folder never runs code from it: ``campaign scenario`` imports only the modules given
 with ``--module`` on its own command line, each checked first against the SHA-256 the campaign
@@ -18,7 +19,18 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from ..command_line import EXIT_BAD_INPUT, EXIT_FAILED, console, errors, fail, import_modules_or_fail
+from ..command_line import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    DashboardOption,
+    SchedulerOption,
+    console,
+    errors,
+    fail,
+    import_modules_or_fail,
+)
+from .cluster import DEFAULT_DASHBOARD
 
 campaign_app = typer.Typer(no_args_is_help=True, help="Campaigns: many seeded runs on Dask, resumable, reported.")
 
@@ -57,10 +69,8 @@ def _progress_bar():
 def run_command(
     file: Annotated[Path, typer.Argument(help="The campaign file (TOML with a [campaign] table)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The results folder")] = Path("out/campaign"),
-    scheduler: Annotated[
-        str | None,
-        typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786; default: a local cluster"),
-    ] = None,
+    scheduler: SchedulerOption = None,
+    dashboard: DashboardOption = DEFAULT_DASHBOARD,
     workers: Annotated[
         int | None,
         typer.Option(
@@ -126,7 +136,14 @@ def run_command(
 
     try:
         progress = run_campaign(
-            plan, out, scheduler=scheduler, workers=workers, resume=resume, on_start=on_start, on_chunk=on_chunk
+            plan,
+            out,
+            scheduler=scheduler,
+            workers=workers,
+            resume=resume,
+            dashboard=dashboard,
+            on_start=on_start,
+            on_chunk=on_chunk,
         )
     except CampaignError as exc:
         bar.stop()
@@ -136,7 +153,7 @@ def run_command(
         fail(
             f"interrupted; the chunks written are kept: continue with "
             f"fuzzyftc campaign run {file} --out {out} --resume",
-            EXIT_FAILED,
+            EXIT_INTERRUPTED,
         )
     bar.stop()
     if progress.done_runs:

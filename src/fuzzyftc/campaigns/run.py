@@ -10,20 +10,18 @@ the chunk index only), so Dask reruns a chunk whose worker died on another worke
 
 By default the campaign starts an embedded ``LocalCluster``: one worker process per core, one
 thread each. ``scheduler="tcp://host:8786"`` uses an existing cluster (``dask scheduler`` and
-``dask worker`` started separately, see docs/campaigns.md).
+``dask worker`` started separately, see docs/campaigns.md). :mod:`.cluster` makes either.
 """
 
 from __future__ import annotations
 
-import logging
-import os
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .cluster import DEFAULT_DASHBOARD, dask_client
 from .spec import CampaignError
 from .storage import ResultStore
 
@@ -92,35 +90,6 @@ class CampaignProgress:
         return self.diverged + self.errors
 
 
-@contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None):
-    """A ``distributed.Client``: on an existing scheduler (waiting for ``workers`` to join), or on
-    an embedded ``LocalCluster`` of ``workers`` processes (default: one per core), one thread each."""
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
-            raise CampaignError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
-        try:
-            client.wait_for_workers(workers or 1, timeout=120)
-        except TimeoutError:
-            client.close()
-            raise CampaignError(f"--scheduler {scheduler}: fewer than {workers or 1} workers joined in 120 s") from None
-        with client:
-            yield client
-        return
-    n = workers or os.cpu_count() or 1
-    with (
-        LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR, dashboard_address=":8787"
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        yield client
-
-
 def _in_flight(threads: int) -> int:
     """Tasks to keep submitted: two per worker thread (one running, one queued behind it, so that
     no worker waits for the client) and two spare; bounded, so memory does not grow with runs."""
@@ -134,6 +103,7 @@ def run_campaign(
     scheduler: str | None = None,
     workers: int | None = None,
     resume: bool = False,
+    dashboard: str | None = DEFAULT_DASHBOARD,
     on_start: Callable[[CampaignProgress], None] | None = None,
     on_chunk: Callable[[CampaignProgress, int], None] | None = None,
 ) -> CampaignProgress:
@@ -153,6 +123,9 @@ def run_campaign(
     resume : bool
         Continue a stopped campaign: compute only the chunks whose part is missing or does not
         verify (:meth:`~fuzzyftc.campaigns.storage.ResultStore.verify`).
+    dashboard : str or None
+        LocalCluster: where its Dask dashboard listens (``HOST:PORT``; default: this machine
+        only, a free port; None: no dashboard).
     on_start, on_chunk : callable, optional
         Called once the cluster is up, and after each part is written (with its run count).
 
@@ -164,7 +137,7 @@ def run_campaign(
         ``resume`` continues.
     """
     with ResultStore(out) as store:  # holds the folder's lock until the campaign ends
-        return _run_chunks(plan, store, store.open(plan, resume), scheduler, workers, on_start, on_chunk)
+        return _run_chunks(plan, store, store.open(plan, resume), scheduler, workers, dashboard, on_start, on_chunk)
 
 
 def _run_chunks(
@@ -173,6 +146,7 @@ def _run_chunks(
     done: set[int],
     scheduler: str | None,
     workers: int | None,
+    dashboard: str | None,
     on_start: Callable[[CampaignProgress], None] | None,
     on_chunk: Callable[[CampaignProgress, int], None] | None,
 ) -> CampaignProgress:
@@ -191,8 +165,8 @@ def _run_chunks(
         return progress
     todo = (c for c in range(plan.n_chunks) if c not in done)  # counted, never listed: a chunk index at a time
     start = time.perf_counter()
-    with dask_client(scheduler, workers) as client:
-        progress.dashboard = client.dashboard_link
+    with dask_client(scheduler, workers, dashboard) as client:
+        progress.dashboard = client.dashboard_link if scheduler or dashboard else None
         progress.workers = sum(client.nthreads().values())
         if on_start:
             on_start(progress)
