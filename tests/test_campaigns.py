@@ -3,6 +3,7 @@ resume, or a worker killed on a separate Dask cluster; `campaign scenario` rerun
 metrics; errors and divergence are rows; bad campaign files are refused naming the key."""
 
 import json
+import math
 import os
 import signal
 import socket
@@ -285,7 +286,12 @@ def test_report_shows_rates_bands_heat_maps_and_reproducible_worst_runs(referenc
     assert f"Runs that raised: {raised:,}" in html and f"Runs that diverged (earliest first): {diverged:,}" in html
     for axis in ("faults.0.value", "sim.divergence_bound", "faults.1.end"):
         assert f"<h3>{axis}</h3>" in html
-    assert html.count("<img") == 3 + 2  # three axes; the two non-controller grid axes, once per controller
+    # three axes; the two non-controller grid axes, once per controller; recovery: three axes x two outputs
+    assert html.count("<img") == 3 + 2 + 3 * 2
+    # recovered is a yes or no in every part, also in chunks where no run defined it (it was a
+    # float there, and the rates of never recovering and these maps were left out)
+    assert "never recovered (y1)" in html and "never recovered (y2)" in html
+    assert "<h2>Recovery after the fault</h2>" in html and html.count('alt="recovery of y') == 3 * 2
     # the worst completed run by the headline metric, with its command
     completed = frame[frame["bounded"] == True]  # noqa: E712
     worst = int(completed.sort_values(["y1.rmse_after_fault", "run"], ascending=[False, True])["run"].iloc[0])
@@ -294,6 +300,30 @@ def test_report_shows_rates_bands_heat_maps_and_reproducible_worst_runs(referenc
     cell = frame[(frame["controller"] == "pid-80") & (frame["sim.divergence_bound"] == 0.7)]
     rate = cell["diverged_at"].notna().mean()
     assert f"{100 * rate:.1f} %" in html
+
+
+def test_the_recovery_maps_count_what_pandas_counts(reference):
+    """The recovery heat maps' cells (share of completed runs that recovered, median recovery time
+    of those that did), from DuckDB, against the same numbers from the rows with pandas."""
+    import duckdb
+
+    from fuzzyftc.campaigns.report import _Campaign
+
+    out, frame = reference
+    with duckdb.connect() as con:
+        cells = _Campaign(out, con).recovery("faults.0.value", "numeric")
+    assert len(cells) == 2 * 2  # two biases x two controllers
+    for cell in cells.to_dict("records"):
+        runs = frame[(frame["faults.0.value"] == cell["x"]) & (frame["controller"] == cell["g"])]
+        runs = runs[runs["bounded"] == True]  # noqa: E712
+        for output in ("y1", "y2"):
+            defined = runs[runs[f"{output}.recovered"].notna()]
+            recovered = defined[defined[f"{output}.recovered"] == True]  # noqa: E712
+            assert len(defined) > 0 and cell[f"share|{output}"] == pytest.approx(len(recovered) / len(defined))
+            if len(recovered):
+                assert cell[f"median|{output}"] == pytest.approx(recovered[f"{output}.recovery_time"].median())
+            else:
+                assert math.isnan(cell[f"median|{output}"])
 
 
 def test_grid_point_copies_equal_validated_runs(tmp_path):

@@ -328,6 +328,19 @@ def test_paired_comparison_pairs_runs_and_tests_the_differences():
     assert pair["wilcoxon_p"] == pytest.approx(2 / 2**12)
 
 
+def test_a_ranking_by_one_outputs_metric_ranks_by_it():
+    """The primary metric may name one output (``y2.iae``, not among the report's metrics): the
+    ranking sorts by it (before, a KeyError after all the tuning)."""
+    import pandas as pd
+
+    rows = pd.DataFrame([
+        {"controller": c, "set": "a", "seed": seed, "outcome": "completed", "y1.rmse": r, "y1.iae": 1.0, "y2.iae": i}
+        for c, r, i in (("low-rmse", 0.1, 3.0), ("low-iae", 0.2, 1.0)) for seed in (1, 2)])
+    table = ranking(rows, "y2.iae", seed=0)
+    assert list(table["controller"]) == ["low-iae", "low-rmse"] and list(table["y2.iae"]) == [1.0, 3.0]
+    assert list(ranking(rows, "rmse", seed=0)["controller"]) == ["low-rmse", "low-iae"]
+
+
 def test_held_out_sets_are_labelled_interpolation_or_extrapolation(tmp_path):
     """Other magnitudes, onsets or a training fault alone: interpolation; another fault kind, a
     plant that differs, another mode or a noisy measurement: extrapolation, with the reason; the
@@ -444,6 +457,12 @@ def test_default_study_quick(tmp_path):
     leader = summary["ranking"][0]["controller"]
     assert cli("run", str(out / "best" / f"{leader}.toml"), "--out", str(tmp_path / "run")).returncode == 0
     assert (out / "best" / f"{leader}-seed-2.toml").is_file()
+    # a rerun without --resume keeps the study whole: refused before anything starts (issue 21)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    again = cli("study", str(STUDIES / "default.toml"), "--out", str(out), "--quick", "--workers", "2")
+    assert again.returncode == EXIT_BAD_INPUT and "Traceback" not in again.stderr, again.stderr
+    assert "holds a study's tuning (study.db): continue it with --resume" in " ".join(again.stderr.split())
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
 
 
 def test_claims_study_quick(tmp_path):

@@ -234,15 +234,25 @@ from .study.command import study  # noqa: E402  (fuzzyftc.study: tuned fairly, t
 app.command("study")(study)
 
 
+def _quiet_teardown() -> None:
+    """After Ctrl-C, say nothing more than the one line already printed: an interrupt that landed
+    inside a library's bookkeeping (SQLAlchemy's event registry under Optuna) leaves objects whose
+    finalizers fail as the interpreter exits, and Python would print each as "Exception ignored"."""
+    sys.unraisablehook = lambda unraisable: None
+
+
 def main():
     """The console entry point: every command, with a last line of defence so that an input problem
     is one line and exit code 2, Ctrl-C exit code 130, and never a traceback."""
     try:
         code = app(standalone_mode=False)
     except typer.Exit as exc:
+        if exc.exit_code == EXIT_INTERRUPTED:
+            _quiet_teardown()
         sys.exit(exc.exit_code)
     except (typer.Abort, KeyboardInterrupt):  # Ctrl-C, as Typer reports it
         errors.print("[bold red]interrupted[/]", highlight=False)
+        _quiet_teardown()
         sys.exit(EXIT_INTERRUPTED)
     except typer.TyperException as exc:  # usage errors (an unknown option, a missing argument)
         exc.show()

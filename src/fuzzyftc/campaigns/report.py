@@ -20,6 +20,7 @@ from html import escape
 from pathlib import Path
 
 from ..controllers import DEFAULT_KIND
+from ..metrics import YES_OR_NO
 from ..report.html import STYLE, _fmt, _img, _table
 from .plan import CampaignPlan, plan_from_manifest
 from .spec import CampaignError
@@ -54,8 +55,9 @@ class _Campaign:
         con.read_parquet([str(p) for _, p in parts], union_by_name=True).create_view("runs")
         types = dict(con.execute("SELECT column_name, column_type FROM (DESCRIBE runs)").fetchall())
         leading = {*RUN_COLUMNS, *self.plan.axis_keys, *STATUS_COLUMNS}
-        self.metrics = [c for c, t in types.items() if c not in leading and t == "DOUBLE"]
-        self.recovered = [c for c, t in types.items() if c not in leading and t == "BOOLEAN"]
+        yes_or_no = {c for c in types if c.rsplit(".", 1)[-1] in YES_OR_NO}
+        self.metrics = [c for c, t in types.items() if c not in leading | yes_or_no and t == "DOUBLE"]
+        self.recovered = [c for c in types if c in yes_or_no and c not in leading]
         spec = self.plan.spec
         keys = self.plan.axis_keys
         self.group = next((k for k in keys if k in ("controller.kind", "controller")), None)
@@ -175,6 +177,19 @@ class _Campaign:
             f"avg(CASE WHEN diverged_at IS NOT NULL THEN 1.0 ELSE 0.0 END) AS d "
             f"FROM (SELECT {self.group_sql()} AS g, * FROM runs) {where} GROUP BY r, c"
         ).df()
+
+    def recovery(self, key: str, kind: str):
+        """Per axis value ``x`` and group ``g``: the share of completed runs whose output came back
+        into its band (``share|<output>``, of the runs where recovery is defined) and the median
+        recovery time of those that did (``median|<output>``)."""
+        select = "".join(
+            f", avg(CASE WHEN {_q(c)} THEN 1.0 ELSE 0.0 END) FILTER (WHERE bounded AND {_q(c)} IS NOT NULL) "
+            f"AS {_q('share|' + c.removesuffix('.recovered'))}, "
+            f"median({_q(c.removesuffix('.recovered') + '.recovery_time')}) FILTER (WHERE bounded AND {_q(c)}) "
+            f"AS {_q('median|' + c.removesuffix('.recovered'))}"
+            for c in self.recovered
+        )
+        return self.con.execute(f"SELECT x, g{select} FROM {self.source(key, kind)} GROUP BY x, g ORDER BY g, x").df()
 
     def worst(self, condition: str, order: str, per_group: int | None = None):
         """The first runs by ``order`` that meet ``condition`` (``per_group``: that many per
@@ -376,6 +391,9 @@ def _write_report(out: Path, warn: Callable[[str], None] | None) -> Path:
         if not axes:
             body.append("<p>No axis besides the controller.</p>")
 
+        body.append("<h2>Recovery after the fault</h2>")
+        body.append(_recovery_maps(campaign, axes, figures, plot_heat_maps))
+
         body.append("<h2>Heat maps over two axes</h2>")
         body.append(_heat_maps(campaign, figures, plot_heat_maps))
 
@@ -446,6 +464,52 @@ def _heat_maps(campaign: _Campaign, figures: Path, plot_heat_maps) -> str:
                 title=f"{plan.spec.name}: {row_key} x {col_key}{caption}",
             )
             html.append(_img(path, f"heat map {row_key} x {col_key}{caption}"))
+    return "".join(html)
+
+
+def _recovery_maps(campaign: _Campaign, axes, figures: Path, plot_heat_maps) -> str:
+    """One figure per axis: controllers (rows) against the axis' values (columns), the share of
+    completed runs that recovered and the median recovery time of those that did, per output."""
+    if not campaign.recovered:
+        return "<p>No recovery metric: the scenario defines no fault time (<code>[metrics] fault_time</code>).</p>"
+    html = [
+        "<p class='small'>Recovered: after the fault the tracking error comes back inside its band and stays "
+        "there to the end of the run (the band is each run's <code>recovery_band</code>, set by the scenario's "
+        "<code>[metrics]</code>). Shares are of the completed runs; median recovery times are over the runs "
+        "that recovered (blank: none did).</p>"
+    ]
+    outputs = [c.removesuffix(".recovered") for c in campaign.recovered]
+    for j, (key, kind, order, _) in enumerate(axes):
+        frame = campaign.recovery(key, kind)
+        if frame.empty:
+            continue
+        columns = order or sorted(x for x in set(frame["x"]) if x == x)
+        groups = list(dict.fromkeys(str(g) for g in frame["g"]))
+        frame["g"] = frame["g"].astype(str)
+        labels = [f"{x:.3g}" if isinstance(x, float) else str(x) for x in columns]
+        suffix = " (deciles of the draws)" if kind == "binned" else ""
+        html.append(f"<h3>against {escape(key)}{escape(suffix)}</h3>")
+        for n, name in enumerate(outputs):
+            share, median = (
+                frame.pivot(index="g", columns="x", values=f"{what}|{name}")
+                .reindex(index=groups, columns=columns)
+                .to_numpy(dtype=float)
+                for what in ("share", "median")
+            )
+            path = figures / f"recovery-{j}-{n}.png"
+            plot_heat_maps(
+                [
+                    (f"{name}: share recovered", groups, labels, share, "{:.0%}", "Greens", (0.0, 1.0)),
+                    (f"{name}: median recovery time [s]", groups, labels, median, "{:.3g}", "viridis_r", None),
+                ],
+                "controller",
+                key + suffix,
+                path,
+                title=f"{campaign.plan.spec.name}: recovery of {name} against {key}",
+            )
+            html.append(_img(path, f"recovery of {name} against {key}"))
+    if len(html) == 1:
+        html.append("<p>No axis besides the controller.</p>")
     return "".join(html)
 
 

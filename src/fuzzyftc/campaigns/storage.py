@@ -416,6 +416,7 @@ def chunk_table(
     ``errors`` a run that raised to the error's text (its metrics are null)."""
     import pyarrow as pa
 
+    from ..metrics import YES_OR_NO
     from ..simulation import metrics_frame
 
     runs = [p.run for p in points]
@@ -441,9 +442,16 @@ def chunk_table(
     failures = metrics.column("failure").to_pylist() if "failure" in metrics.column_names else [None] * len(runs)
     columns["error"] = pa.array([errors.get(r) or failure for r, failure in zip(runs, failures)], pa.string())
     for name in metrics.column_names:
-        if name not in status and name != "failure":
-            column = metrics.column(name)
-            columns[name] = column if column.type in (pa.bool_(), pa.float64()) else column.cast(pa.float64())
+        if name in status or name == "failure":
+            continue
+        column = metrics.column(name)
+        if name.rsplit(".", 1)[-1] in YES_OR_NO:
+            # a yes or no in every part, also in a chunk where it is unknown on every run (pandas
+            # then has floats, NaN, which Arrow would cast to true)
+            values = column.to_pylist()
+            columns[name] = pa.array([None if v is None or v != v else bool(v) for v in values], pa.bool_())
+        else:
+            columns[name] = column if column.type == pa.float64() else column.cast(pa.float64())
     return pa.table(columns)
 
 

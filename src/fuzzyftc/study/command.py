@@ -77,7 +77,11 @@ def study(
         fail(str(exc))
     database = out / "study.db"
     if storage is None and not resume and database.exists():
-        database.unlink()  # a fresh study in a folder fuzzyftc wrote; --resume keeps it
+        # never deleted: a rerun would leave the old report beside a database half of a new study
+        fail(
+            f"--out {out} holds a study's tuning ({database.name}): continue it with --resume, "
+            "or give another --out (or delete the folder) for a new study"
+        )
     url = storage_url(storage or str(database))
     bar = trial_progress(console)
     task = bar.add_task("", total=plan.trials, best="-", rate="")

@@ -145,7 +145,8 @@ def ranking(rows: pd.DataFrame, primary: str, seed: int) -> pd.DataFrame:
     for name, group in rows.groupby("controller", sort=False):
         row = {"controller": name, "runs": len(group), "failed": int((group["outcome"] != "completed").sum())}
         completed = group["outcome"] == "completed"
-        for metric, _ in present_metrics(rows):
+        reported = [metric for metric, _ in present_metrics(rows)]
+        for metric in reported if primary in reported else [primary, *reported]:  # e.g. one output's y2.iae
             values = per_run(group, metric)
             row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = stratified_bootstrap(values, group["set"], seed)
             row[f"{metric}_missing"] = int((completed & values.isna()).sum())
