@@ -341,6 +341,50 @@ def test_a_ranking_by_one_outputs_metric_ranks_by_it():
     assert list(ranking(rows, "rmse", seed=0)["controller"]) == ["low-rmse", "low-iae"]
 
 
+def test_every_test_set_weighs_equally_in_the_ranking():
+    """Three calm sets where A's error is half B's, one set (a stuck actuator) where both lose the
+    pendulum and A's error is twice B's: the plain mean over the runs is decided by that set alone
+    (B first), the score is the geometric mean of the ratios to each set's best: A (1 1 1 2)^(1/4),
+    B (2 2 2 1)^(1/4), A first; the paired ratio of B to A is (2 2 2 1/2)^(1/4), the pooled ratio of
+    means about 1/2."""
+    import pandas as pd
+
+    from fuzzyftc.study.stats import paired_comparison, relative_scores
+
+    values = {"calm-1": (0.001, 0.002), "calm-2": (0.002, 0.004), "calm-3": (0.003, 0.006), "stuck": (10.0, 5.0)}
+    rows = pd.DataFrame([
+        {"controller": name, "set": label, "seed": seed, "outcome": "completed", "y1.rmse_after_fault": pair[c]}
+        for label, pair in values.items() for seed in range(4) for c, name in enumerate("AB")])
+    scores = relative_scores(rows, "rmse_after_fault", seed=0).set_index("controller")
+    assert scores.loc["A", "score"] == pytest.approx(2 ** 0.25) and scores.loc["B", "score"] == pytest.approx(8 ** 0.25)
+    assert scores.loc["A", "score_low"] == pytest.approx(2 ** 0.25)  # no spread within a set: a point
+    table = ranking(rows, "rmse_after_fault", seed=0)
+    assert list(table["controller"]) == ["A", "B"]
+    assert table.set_index("controller").loc["A", "rmse_after_fault"] > table.set_index("controller").loc[
+        "B", "rmse_after_fault"]  # the plain mean would have put B first
+    pair = paired_comparison(rows, "rmse_after_fault", "A", "B", seed=0)
+    assert pair["ratio"] == pytest.approx(4 ** 0.25) and pair["low"] == pytest.approx(4 ** 0.25)
+    assert pair["pooled"] == pytest.approx(5.012 / 10.006)
+
+
+def test_the_verdict_says_when_the_comparison_depends_on_the_tuning_seed():
+    """B is worse than A with tuning seed 1 and better with seed 2: the sentence says so per seed
+    (it used to call such a pair 'not distinguishable ... an interval contains 1')."""
+    import pandas as pd
+
+    from fuzzyftc.study.stats import verdict
+
+    rows = pd.DataFrame([
+        {"controller": name, "tuning_seed": ts, "choice": "constrained", "set": label, "family": "f", "group": "g",
+         "seed": seed, "outcome": "completed", "y1.rmse_after_fault": base * factor}
+        for ts, b_factor in ((1, 2.0), (2, 0.5)) for label, base in (("s1", 1.0), ("s2", 2.0))
+        for seed in range(5) for name, factor in (("A", 1.0 + 0.01 * seed), ("B", b_factor * (1.0 + 0.01 * seed)))])
+    text = " ".join(verdict(rows, "rmse_after_fault", 0, [], 1e6, transient=None))
+    assert "B: rmse_after_fault 2 [2, 2], 0.5 [0.5, 0.5] times A's" in text
+    assert "it depends on the tuning seed: worse with seed 1, better with seed 2" in text
+    assert "an interval contains 1" not in text
+
+
 def test_held_out_sets_are_labelled_interpolation_or_extrapolation(tmp_path):
     """Other magnitudes, onsets or a training fault alone: interpolation; another fault kind, a
     plant that differs, another mode or a noisy measurement: extrapolation, with the reason; the

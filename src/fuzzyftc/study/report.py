@@ -282,6 +282,7 @@ def ranking_rows(records: list[dict], metrics, limits_by_controller: dict) -> li
     rows = []
     for r in records:
         cells = [int(r["rank"]), r["controller"], f"{int(r['failed'])} / {int(r['runs'])}"]
+        cells.append(f"{_fmt(r['score'])} [{_fmt(r['score_low'])}, {_fmt(r['score_high'])}]")
         for metric, _ in metrics:
             cells.append(f"{_fmt(r[metric])} [{_fmt(r[metric + '_low'])}, {_fmt(r[metric + '_high'])}]")
         if limits_by_controller:
@@ -303,7 +304,7 @@ def render(summary: dict, rows, figures: Path) -> str:
             if entry["choice"] == "constrained"
             else {}
         )
-        headers = ["rank", "controller", "failed / test runs", *[label for _, label in metrics]]
+        headers = ["rank", "controller", "failed / test runs", "score", *[label for _, label in metrics]]
         if by:
             headers.append("deployable")
         title = f"tuning seed {entry['tuning_seed']}, {entry['choice']}"
@@ -390,7 +391,11 @@ parameters on {summary["test_runs"]} held-out test runs. The ranking metric is <
 (<code>{escape(primary)}</code>, window <code>{escape(summary["window"])}</code>: from the first fault's onset;
 the transient window is 0 to {_fmt(summary["settling_time"])} s). Means are over the completed test runs; brackets are
 95 % bootstrap intervals that resample the runs within each test set; comparisons are paired by test set and run
-seed. A statement of the verdict holds for the study only if it holds with every tuning seed. Deployable means
+seed. The ranking is by failed runs, then by <b>score</b>: the geometric mean over the test sets of the
+controller's mean on the set divided by the lowest mean on that set (1 = the lowest on every set), so that every
+test set weighs equally, whatever the size of its errors; the means of the other columns are over all completed
+runs, and a set where errors are radians (a stuck actuator) dominates them. A statement of the verdict holds for
+the study only if it holds with every tuning seed. Deployable means
 meeting, on the test runs, {limits_html}.</p>
 <h2 id="verdict">Verdict</h2>
 <ul>{verdict_html}</ul>

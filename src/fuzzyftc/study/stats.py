@@ -7,9 +7,15 @@ seeds. Runs of one set share its fault and differ only in their seeds, so the se
 
 - a mean's interval is a bootstrap that resamples the runs *within* each test set
   (:func:`stratified_bootstrap`), the overall mean being the mean over all runs;
+- the test sets weigh equally, whatever the scale of their errors: a controller's *score* on a
+  metric is the geometric mean over the test sets of its set mean divided by the lowest set mean
+  of the controllers compared (1: the best on every set; :func:`relative_scores`), so that one set
+  where every controller loses the pendulum (a stuck actuator: errors of radians, not milliradians)
+  cannot decide the ranking alone, as it did a plain mean over all runs;
 - two controllers are compared on the same runs (paired by set and seed,
-  :func:`paired_comparison`): the ratio of their means with a paired bootstrap within sets, and
-  the Wilcoxon signed-rank test of the differences (scipy.stats.wilcoxon);
+  :func:`paired_comparison`): the geometric mean over the sets of the ratio of their set means,
+  with a paired bootstrap within sets, and the Wilcoxon signed-rank test of the differences
+  (scipy.stats.wilcoxon);
 - a controller *wins* a group of sets when its paired interval against every other controller
   lies on its side of 1; otherwise the group has *no winner* (the intervals overlap);
 - a statement holds for the study only if it holds for every tuning seed.
@@ -102,9 +108,11 @@ def stratified_bootstrap(values, strata, seed: int, resamples: int = RESAMPLES) 
 
 def paired_comparison(rows: pd.DataFrame, metric: str, leader: str, other: str, seed: int) -> dict:
     """``other`` against ``leader`` on the runs both completed (paired by test set and run seed):
-    ``ratio = mean(other) / mean(leader)`` with its 95 % interval by a paired bootstrap within the
-    test sets, ``wilcoxon_p`` (the two-sided signed-rank test of the differences; NaN with fewer
-    than 2 pairs or no difference), ``pairs``, and ``other_better`` (pairs where ``other`` is lower)."""
+    ``ratio``, the geometric mean over the test sets of ``mean_s(other) / mean_s(leader)`` (each
+    set weighs equally; one set: the ratio of the means), with its 95 % interval by a paired
+    bootstrap within the test sets; ``wilcoxon_p`` (the two-sided signed-rank test of the
+    differences; NaN with fewer than 2 pairs or no difference), ``pairs``, ``other_better`` (pairs
+    where ``other`` is lower) and ``pooled`` (the ratio of the means over all pairs, for reference)."""
     from scipy.stats import wilcoxon
 
     def keyed(name):
@@ -114,33 +122,73 @@ def paired_comparison(rows: pd.DataFrame, metric: str, leader: str, other: str, 
     both = pd.concat([keyed(leader), keyed(other)], axis=1, keys=["leader", "other"]).dropna()
     out = {"pairs": len(both), "ratio": math.nan, "low": math.nan, "high": math.nan, "wilcoxon_p": math.nan}
     out["other_better"] = int((both["other"] < both["leader"]).sum())
+    out["pooled"] = math.nan
     if both.empty or both["leader"].mean() == 0:
         return out
     a, b = both["leader"].to_numpy(), both["other"].to_numpy()
-    out["ratio"] = float(b.mean() / a.mean())
-    if len(both) < 2:
-        out["low"] = out["high"] = out["ratio"]
-        return out
-    rng = np.random.default_rng(seed)
+    out["pooled"] = float(b.mean() / a.mean())
     sets = both.index.get_level_values("set").to_numpy()
-    sum_a, sum_b = np.zeros(RESAMPLES), np.zeros(RESAMPLES)
-    for label in pd.unique(sets):
-        members = np.flatnonzero(sets == label)
-        picks = members[rng.integers(0, members.size, size=(RESAMPLES, members.size))]
-        sum_a += a[picks].sum(axis=1)
-        sum_b += b[picks].sum(axis=1)
+    labels = pd.unique(sets)
+    members = [np.flatnonzero(sets == label) for label in labels]
     with np.errstate(divide="ignore", invalid="ignore"):
-        out["low"], out["high"] = _percentile_interval(sum_b / sum_a)
+        out["ratio"] = float(np.exp(np.mean([np.log(b[m].mean() / a[m].mean()) for m in members])))
+        if len(both) < 2:
+            out["low"] = out["high"] = out["ratio"]
+            return out
+        rng = np.random.default_rng(seed)
+        logs = np.zeros(RESAMPLES)
+        for m in members:
+            picks = m[rng.integers(0, m.size, size=(RESAMPLES, m.size))]
+            logs += np.log(b[picks].sum(axis=1) / a[picks].sum(axis=1))
+        out["low"], out["high"] = _percentile_interval(np.exp(logs / len(members)))
     if np.any(a != b):
         out["wilcoxon_p"] = float(wilcoxon(b, a).pvalue)
     return out
 
 
+def relative_scores(rows: pd.DataFrame, metric: str, seed: int) -> pd.DataFrame:
+    """Per controller: ``score``, the geometric mean over the test sets of its mean ``metric`` on
+    the set divided by the lowest mean on that set among the controllers of ``rows`` (1: the lowest
+    on every set), and ``score_low``, ``score_high``: its 95 % interval by a bootstrap that
+    resamples each controller's runs within each set. A set where a controller completed no run
+    is left out of every controller's score (its failures are counted apart)."""
+    frame = rows[["controller", "set"]].copy()
+    frame["value"] = per_run(rows, metric).to_numpy()
+    frame = frame.dropna(subset=["value"])
+    names = list(dict.fromkeys(rows["controller"]))
+    sets = [s for s, g in frame.groupby("set", sort=False) if set(g["controller"]) == set(names)]
+    rng = np.random.default_rng(seed)
+    logs, samples = np.zeros(len(names)), np.zeros((RESAMPLES, len(names)))
+    for label in sets:
+        group = frame[frame["set"] == label]
+        means, drawn = np.zeros(len(names)), np.zeros((RESAMPLES, len(names)))
+        for c, name in enumerate(names):
+            values = group.loc[group["controller"] == name, "value"].to_numpy()
+            means[c] = values.mean()
+            drawn[:, c] = values[rng.integers(0, values.size, size=(RESAMPLES, values.size))].mean(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logs += np.log(means / means.min())
+            samples += np.log(drawn / drawn.min(axis=1, keepdims=True))
+    if not sets:
+        return pd.DataFrame({"controller": names, "score": math.nan, "score_low": math.nan, "score_high": math.nan})
+    intervals = [_percentile_interval(np.exp(samples[:, c] / len(sets))) for c in range(len(names))]
+    return pd.DataFrame(
+        {
+            "controller": names,
+            "score": np.exp(logs / len(sets)),
+            "score_low": [low for low, _ in intervals],
+            "score_high": [high for _, high in intervals],
+        }
+    )
+
+
 def ranking(rows: pd.DataFrame, primary: str, seed: int) -> pd.DataFrame:
-    """One row per controller, best first: fewest failed test runs, then the lowest mean ``primary``
-    over the completed ones. Columns: ``rank``, ``controller``, ``runs``, ``failed``, and per metric
-    ``m`` the mean ``m`` with ``m_low``, ``m_high`` (its 95 % interval, resampled within the test
-    sets) and ``m_missing`` (completed runs where it is not finite)."""
+    """One row per controller, best first: fewest failed test runs, then the lowest ``score`` of
+    ``primary`` (:func:`relative_scores`: every test set weighs equally). Columns: ``rank``,
+    ``controller``, ``runs``, ``failed``, ``score`` with ``score_low``, ``score_high``, and per
+    metric ``m`` the mean ``m`` over the completed runs with ``m_low``, ``m_high`` (its 95 %
+    interval, resampled within the test sets) and ``m_missing`` (completed runs where it is not
+    finite)."""
     table = []
     for name, group in rows.groupby("controller", sort=False):
         row = {"controller": name, "runs": len(group), "failed": int((group["outcome"] != "completed").sum())}
@@ -151,7 +199,8 @@ def ranking(rows: pd.DataFrame, primary: str, seed: int) -> pd.DataFrame:
             row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = stratified_bootstrap(values, group["set"], seed)
             row[f"{metric}_missing"] = int((completed & values.isna()).sum())
         table.append(row)
-    frame = pd.DataFrame(table).sort_values(["failed", primary], kind="stable").reset_index(drop=True)
+    frame = pd.DataFrame(table).merge(relative_scores(rows, primary, seed), on="controller", how="left")
+    frame = frame.sort_values(["failed", "score", primary], kind="stable").reset_index(drop=True)
     frame.insert(0, "rank", np.arange(1, len(frame) + 1))
     return frame
 
@@ -194,7 +243,7 @@ def per_set(rows: pd.DataFrame, metric: str, seed: int = 0) -> pd.DataFrame:
 
 def winner(rows: pd.DataFrame, metric: str, seed: int) -> dict:
     """The winner of ``rows`` (one tuning seed and choice, any set of test sets): the controller
-    with the lowest mean ``metric`` among those with the fewest failures, if its paired interval
+    with the lowest score of ``metric`` among those with the fewest failures, if its paired interval
     against every other controller lies above 1 (each other is worse); else ``None`` with the
     controllers it cannot be told from (``tied``)."""
     table = ranking(rows, metric, seed)
@@ -288,8 +337,8 @@ def verdict(
         leader = leaders[seeds[0]]
         means = ", ".join(_number(tables[s].iloc[0][primary]) for s in seeds)
         sentences.append(
-            f"With the limits of tuning, {leader} has the lowest mean {label} with every tuning seed "
-            f"({_seeds(seeds)}: {means})."
+            f"With the limits of tuning, {leader} has the lowest {label} with every tuning seed "
+            f"(every test set weighing equally; its mean, {_seeds(seeds)}: {means})."
         )
     else:
         by: dict[str, list[int]] = {}
@@ -307,15 +356,24 @@ def verdict(
             for s in seeds
         }
         ratios = ", ".join(f"{_number(p['ratio'])} [{_number(p['low'])}, {_number(p['high'])}]" for p in pairs.values())
-        if all(p["low"] > 1 for p in pairs.values()):
+        side = {s: "worse" if p["low"] > 1 else "better" if p["high"] < 1 else "tied" for s, p in pairs.items()}
+        if set(side.values()) == {"worse"}:
             how = f"worse than {leader} with every tuning seed"
-        elif all(p["high"] < 1 for p in pairs.values()):
+        elif set(side.values()) == {"better"}:
             how = f"better than {leader} on the runs both completed with every tuning seed"
+        elif set(side.values()) == {"tied"}:
+            how = f"not distinguishable from {leader} with any tuning seed (every interval contains 1)"
         else:
-            how = f"not distinguishable from {leader} on every tuning seed (an interval contains 1)"
+            by_side = {w: [s for s, v in side.items() if v == w] for w in ("worse", "tied", "better")}
+            how = "it depends on the tuning seed: " + ", ".join(
+                f"{'not distinguishable' if w == 'tied' else w} with {_seeds(listed)}"
+                for w, listed in by_side.items()
+                if listed
+            )
         p_values = ", ".join(_number(p["wilcoxon_p"]) for p in pairs.values())
         sentences.append(
-            f"{name}: mean {primary} {ratios} times {leader}'s (ratio [paired 95 % interval] per tuning seed; "
+            f"{name}: {primary} {ratios} times {leader}'s (geometric mean over the test sets of the ratio of set "
+            f"means [paired 95 % interval], per tuning seed; "
             f"Wilcoxon p {p_values}): {how}."
         )
     for entry in group_winners(rows, primary, seed):
