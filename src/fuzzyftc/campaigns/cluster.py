@@ -165,7 +165,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, dashbo
             n_workers=n,
             threads_per_worker=1,
             processes=True,
-            silence_logs=logging.ERROR,
+            # the workers' own logs: a task's error reaches the client as its exception; what the
+            # workers log at ERROR is the race of heartbeats against the closing scheduler at the
+            # end of every command (a 30-line traceback on the user's terminal)
+            silence_logs=logging.CRITICAL,
             # without a dashboard the scheduler still serves its health routes, by default on 8787
             dashboard_address=dashboard or DEFAULT_DASHBOARD,
             scheduler_kwargs={"dashboard": dashboard is not None},

@@ -115,10 +115,13 @@ class StudyPlan:
         """The lines the command prints at the end: the first tuning seed's ranking and the verdict."""
         primary = summary["primary"]
         first = summary["rankings"][0]
-        lines = [f"ranking on {primary}, tuning seed {first['tuning_seed']} ({first['choice']}):"]
+        lines = [
+            f"ranking on {primary}, tuning seed {first['tuning_seed']} ({first['choice']}; score: the geometric "
+            "mean over the test sets of the set mean over the lowest set mean):"
+        ]
         lines += [
-            f"{r['rank']}. {r['controller']}: {r['failed']} of {r['runs']} failed, mean {primary} "
-            f"{r[primary]:.4g} [{r[primary + '_low']:.4g}, {r[primary + '_high']:.4g}]"
+            f"{r['rank']}. {r['controller']}: {r['failed']} of {r['runs']} failed, score {r['score']:.3g} "
+            f"[{r['score_low']:.3g}, {r['score_high']:.3g}], mean {primary} {r[primary]:.4g}"
             for r in first["table"]
         ]
         return lines + summary["verdict"]

@@ -410,8 +410,9 @@ def verdict(
             best, worst = finite.loc[finite["relative"].idxmin()], finite.loc[finite["relative"].idxmax()]
             near = "the lowest" if best["relative"] == 1.0 else f"{_number(best['relative'])} times the lowest"
             sentences.append(
-                f"{name}'s best test set is {best['set']} (mean {primary} {_number(best['mean'])}, {near}), its "
-                f"worst {worst['set']} ({_number(worst['mean'])}, {_number(worst['relative'])} times the lowest)."
+                f"{name} comes closest to the lowest mean {primary} of a test set on {best['set']} "
+                f"({_number(best['mean'])}, {near}), and farthest on {worst['set']} ({_number(worst['mean'])}, "
+                f"{_number(worst['relative'])} times the lowest)."
             )
         failed = group[group["failed"] > 0]
         if len(failed):
