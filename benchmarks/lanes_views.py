@@ -29,7 +29,7 @@ import fuzzyftc
 from fuzzyftc.fuzzy.lanes import LANES
 from fuzzyftc.simulation.engine import compile_scenario, run_compiled
 from fuzzyftc.simulation.lanes import LanesControl, lanes_arguments, lanes_kernel_for
-from fuzzyftc.simulation.numba_internals import lane_view, unmanaged
+from fuzzyftc.numba_internals import lane_view, unmanaged
 
 
 def _terms(value, path: str, lane_axis: bool) -> list[str]:

@@ -77,7 +77,7 @@ def measure_after(repeats: int) -> dict:
     from fuzzyftc.fuzzy.adaptive import approximator_advance
     from fuzzyftc.fuzzy.basis import basis_overlap, fuzzy_output, normalized_memberships, rule_products
     from fuzzyftc.simulation.engine import compile_scenario, run_compiled
-    from fuzzyftc.simulation.numba_internals import unmanaged
+    from fuzzyftc.numba_internals import unmanaged
 
     compiled = compile_scenario(fuzzyftc.load_scenario("paper-case3"))
     ap = compiled.controller_data.approximator

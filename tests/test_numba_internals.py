@@ -1,4 +1,4 @@
-"""What fuzzyftc.simulation.numba_internals relies on in Numba, checked so that an upgrade that
+"""What fuzzyftc.numba_internals relies on in Numba, checked so that an upgrade that
 changes it fails here, loudly, instead of slowing or corrupting the loop.
 
 - an unmanaged view is the same memory (reads and writes go through), for arrays and for arrays
@@ -19,7 +19,7 @@ import fuzzyftc
 from fuzzyftc.controllers.daffttc import Daffttc
 from fuzzyftc.simulation import cache
 from fuzzyftc.simulation.kernel import kernel_for
-from fuzzyftc.simulation.numba_internals import cache_files, cache_folder, unmanaged
+from fuzzyftc.numba_internals import cache_files, cache_folder, unmanaged
 
 
 class Inner(NamedTuple):
@@ -122,7 +122,7 @@ def test_fused_multiply_add_rounds_once():
     against exact rational arithmetic, on cases where rounding the product first differs."""
     from fractions import Fraction
 
-    from fuzzyftc.simulation.numba_internals import fused_multiply_add
+    from fuzzyftc.numba_internals import fused_multiply_add
 
     @numba.njit
     def fma_all(a, b, c, out):
@@ -140,7 +140,7 @@ def test_fused_multiply_add_rounds_once():
 
 
 def test_float_from_bits_and_lane_view():
-    from fuzzyftc.simulation.numba_internals import float_from_bits, lane_view
+    from fuzzyftc.numba_internals import float_from_bits, lane_view
 
     @numba.njit
     def from_bits(bits):

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ..scenarios.loader import ScenarioError, _read_source, apply_overrides, validate_scenario
+from ..scenarios.loader import ScenarioError, apply_overrides, read_source, validate_scenario
 from .spec import CampaignError, CampaignSection, _scalar_kind, digest, read_campaign
 
 
@@ -235,7 +235,7 @@ def load_plan(path: str | Path, modules: tuple[str, ...] = ()) -> CampaignPlan:
     if not Path(source).is_absolute() and candidate.is_file():
         source = str(candidate)
     try:
-        label, text = _read_source(source)
+        label, text = read_source(source)
         base = tomllib.loads(text)
     except ScenarioError as exc:
         raise CampaignError(f"{path}: campaign.base = {spec.base!r}: {exc}") from None

@@ -2034,7 +2034,7 @@ def _substitute(obj) -> str | None:
     fused multiply-add is C99's ``fma`` (the same single rounding), and the kernel's vectorisable
     exponential (:mod:`fuzzyftc.fuzzy.exponential`, within 1 ulp of ``math.exp``) is ``exp``."""
     from ..fuzzy.exponential import exp_nonpositive
-    from ..simulation.numba_internals import fused_multiply_add
+    from ..numba_internals import fused_multiply_add
 
     if obj is fused_multiply_add:
         return "math.fma"

@@ -57,8 +57,8 @@ from typing import Literal, NamedTuple, get_args
 import numba
 import numpy as np
 
+from ..numba_internals import fused_multiply_add
 from ..plants import get_plant
-from ..simulation.numba_internals import fused_multiply_add
 from .basis import basis_overlap, clip_bounds, fuzzy_output, normalized_memberships, rule_products
 
 Leakage = Literal["none", "sigma", "e"]

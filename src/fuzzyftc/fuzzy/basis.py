@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from ..simulation.numba_internals import fused_multiply_add
+from ..numba_internals import fused_multiply_add
 from .exponential import exp_nonpositive
 
 # Inputs are clipped to the universe widened by this many times its span (centre range plus the

@@ -30,7 +30,7 @@ import math
 
 import numba
 
-from ..simulation.numba_internals import float_from_bits, fused_multiply_add
+from ..numba_internals import float_from_bits, fused_multiply_add
 
 #: below this the exponential rounds to 0 (exp(-745.2) < 2^-1075, half the least subnormal)
 UNDERFLOW = -746.0

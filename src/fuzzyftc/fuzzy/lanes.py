@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from ..simulation.numba_internals import fused_multiply_add, lane_view
+from ..numba_internals import fused_multiply_add, lane_view
 from .adaptive import NO_LEAKAGE, adapted_output, step_weights
 from .basis import shifted_exponent
 from .exponential import exp_nonpositive

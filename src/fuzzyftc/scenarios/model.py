@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field, create_model, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationError, create_model, field_validator, model_validator
 
 from ..config_types import (
     Count,
@@ -36,7 +37,11 @@ from ..filters.butterworth import ORDERS
 from ..limits import MAX_FAULTS, MAX_RULES, MAX_SEED, MAX_STEPS, MAX_SUBSTEPS
 from ..plants import get_plant, plant_names
 from ..references import Kind as ReferenceKind
-from ..simulation.structures import Mode
+from .errors import ScenarioError, format_validation_error
+from .overrides import apply_overrides, parse_overrides
+
+#: discretisations of the loop (ambiguity A12): the law at every RK4 stage, or sampled and held
+Mode = Literal["continuous", "sampled"]
 
 
 class PlantConfig(Section):
@@ -376,8 +381,6 @@ class Scenario(Section):
     def replace(self, overrides: dict) -> Scenario:
         """A new scenario: this one with dotted ``overrides`` (as ``load_scenario`` takes them),
         validated and resolved again."""
-        from .loader import apply_overrides, parse_overrides, scenario_to_dict, validate_scenario
-
         raw = thaw(scenario_to_dict(self))
         apply_overrides(raw, parse_overrides(overrides), self.name)
         return validate_scenario(raw, self.name)
@@ -509,3 +512,22 @@ def _sets(ckey, wkey, centers, widths, n_inputs):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{wkey}: fuzzy set widths must be finite numbers > 0, got {v!r}")
     return rows, [[float(v) for v in row] for row in wrows]
+
+
+def validate_scenario(raw: Mapping[str, Any], label: str = "scenario") -> Scenario:
+    """Validate a scenario given as a mapping (as read from TOML)."""
+    if not isinstance(raw, Mapping):
+        raise ScenarioError(f"{label}: expected a table of sections, got {type(raw).__name__}")
+    try:
+        return Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise ScenarioError(format_validation_error(label, exc, raw, Scenario)) from None
+    except ScenarioError:
+        raise
+    except (ArithmeticError, TypeError, ValueError, RecursionError, KeyError, IndexError) as exc:
+        # a value of a type no validator expected there: still one line, never a traceback
+        raise ScenarioError(f"{label}: invalid scenario ({type(exc).__name__}: {exc})") from None
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    return scenario.model_dump(mode="python", exclude_none=True)

@@ -1,8 +1,7 @@
 """Simulation: the compiled closed loop, its public entries and the result objects.
 
-The entries are imported on first use (PEP 562), so that the modules the loop is compiled from
-(:mod:`fuzzyftc.fuzzy`, which needs :mod:`.numba_internals`) can import from this package
-without importing the engine, which imports them.
+The entries are imported on first use (PEP 562): importing the package for one name does not
+compile or import the engine.
 """
 
 from typing import TYPE_CHECKING

@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from .numba_internals import cache_files, cache_folder
+from ..numba_internals import cache_files, cache_folder
 
 PACKAGE = Path(__file__).resolve().parents[1]
 #: what the loop compiles in: every module the kernel, a controller's law or a plant reaches

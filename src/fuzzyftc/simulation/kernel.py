@@ -38,7 +38,7 @@ caller has asked it to.
 Why the code looks the way it does (docs/performance.md has the measurements):
 
 - every array is reached through views without reference counting
-  (:mod:`fuzzyftc.simulation.numba_internals`): the atomic updates dominated the loop before;
+  (:mod:`fuzzyftc.numba_internals`): the atomic updates dominated the loop before;
 - the stage buffers are ``(4, ...)`` arrays indexed by the stage, so that each helper has a
   single call site and is inlined once;
 - loops index with loop variables, so Numba emits no negative-index wraparound and LLVM
@@ -64,10 +64,10 @@ from ..faults.expressions import MAX_STACK, evaluate_program
 from ..faults.sensor import BIAS, DRIFT, GAIN, NOISE, STUCK
 from ..filters.butterworth import filter_rates
 from ..metrics import accumulate
+from ..numba_internals import unmanaged
 from ..plants.base import PlantData
 from ..references import reference_derivatives
 from .cache import refresh
-from .numba_internals import unmanaged
 from .structures import (
     CANCEL,
     CANCELLED,
@@ -91,7 +91,7 @@ from .structures import (
 # (tests/test_determinism.py checks both ways agree). Contraction of a*b + c into FMAs is out too:
 # LLVM fuses where it likes, which differs between this loop and the lanes loop of a batch
 # (:mod:`fuzzyftc.simulation.lanes`); the fused multiply-adds the long sums need are written out
-# instead (:func:`~fuzzyftc.simulation.numba_internals.fused_multiply_add`). No-NaN/no-inf
+# instead (:func:`~fuzzyftc.numba_internals.fused_multiply_add`). No-NaN/no-inf
 # assumptions stay out, so divergence checks stay exact.
 FASTMATH = False
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)

@@ -3,7 +3,7 @@
 One run's loop is sequential in time, but the runs of a batch are independent. :func:`lanes_loop`
 advances ``L`` runs (up to :data:`LANES`) step by step, stage by stage:
 
-- per run, on views of that run's structures (:func:`~fuzzyftc.simulation.numba_internals.lane_view`):
+- per run, on views of that run's structures (:func:`~fuzzyftc.numba_internals.lane_view`):
   the measurement, references, the controller's law outside its fuzzy systems, the actuator
   limit and faults, the plant, the filter, the metrics, RK4 of ``Z`` — the very helpers of
   :mod:`fuzzyftc.simulation.kernel`, so the same code;
@@ -36,10 +36,10 @@ from ..controllers.daffttc import Daffttc
 from ..faults.compiled import ExpressionMode, evaluator_for, structure_key
 from ..fuzzy.lanes import LANES, lanes_advance, lanes_approximator_output, lanes_stage, pack_lanes
 from ..metrics import accumulate
+from ..numba_internals import lane_view, unmanaged
 from ..plants.base import PlantData
 from . import kernel as one_run
 from .cache import refresh
-from .numba_internals import lane_view, unmanaged
 from .structures import (
     CANCEL,
     CANCELLED,

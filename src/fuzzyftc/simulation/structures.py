@@ -8,16 +8,16 @@ the controller's own structures live beside their code (:class:`fuzzyftc.plants.
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple, get_args
+from typing import NamedTuple, get_args
 
 import numpy as np
 
 from ..faults.actuator import ActuatorFaults
 from ..faults.expressions import Programs
 from ..faults.sensor import SensorFaults
+from ..scenarios.model import Mode
 
-#: discretisations of the loop (ambiguity A12)
-Mode = Literal["continuous", "sampled"]
+#: discretisations of the loop (ambiguity A12), as the scenario names them (``sim.mode``)
 MODES = get_args(Mode)
 CONTINUOUS, SAMPLED = range(2)
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..campaigns.storage import write_atomic
 from ..scenarios import ScenarioError, dump_scenario
-from ..scenarios.loader import _read_source, apply_overrides, parse_toml
+from ..scenarios.loader import apply_overrides, parse_toml, read_source
 from .problem import TuningProblem
 from .spec import ScenarioSet, TuneSection, TuningError, read_tune_file
 
@@ -32,7 +32,7 @@ def read_base(source: str, folder: Path, label: str) -> tuple[str, dict]:
     if not Path(source).is_absolute() and candidate.is_file():
         source = str(candidate)
     try:
-        name, text = _read_source(source)
+        name, text = read_source(source)
         return name, parse_toml(text, name)
     except ScenarioError as exc:
         raise TuningError(f"{label}: base = {source!r}: {exc}") from None
