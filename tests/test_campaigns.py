@@ -338,7 +338,7 @@ def test_grid_point_copies_equal_validated_runs(tmp_path):
 
 def test_a_run_that_raises_is_a_row_with_its_error(tmp_path, monkeypatch):
     import fuzzyftc.simulation as simulation
-    from fuzzyftc.campaigns.run import simulate_chunk
+    from fuzzyftc.campaigns.tasks import simulate_chunk
 
     plan = load_plan(write_campaign(tmp_path, chunk=8))
     clean = simulate_chunk(plan, 1).to_pandas()

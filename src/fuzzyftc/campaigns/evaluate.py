@@ -5,7 +5,7 @@ a time (each candidate's parameters applied to every training scenario). This is
 the second case: the runs are given as raw scenario mappings (as read from TOML, overrides
 applied), cut into chunks, and each chunk is one Dask task that validates its scenarios and runs
 them through :func:`fuzzyftc.simulate_batch` on one thread, as a campaign's chunks do
-(:func:`.run.simulate_chunk`). Rows come back in the order of the runs, whatever order the tasks
+(:func:`.tasks.simulate_chunk`). Rows come back in the order of the runs, whatever order the tasks
 finish in, so the result depends on the runs only.
 
 ::
@@ -28,73 +28,14 @@ from contextlib import ExitStack
 from typing import TYPE_CHECKING, Any
 
 from .cluster import DEFAULT_DASHBOARD, dask_client
+from .tasks import simulate_runs
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-    from ..simulation.engine import Keep
 
 #: runs per Dask task unless told otherwise: about a tenth of a second of the paper's loop
 DEFAULT_CHUNK = 16
-
-
-def simulate_each(scenarios: dict, errors: dict, keep: Keep = "metrics") -> dict:
-    """Run ``scenarios`` (index -> validated scenario) as one batch on one thread; a run that
-    raises (a user's plant, say) is found by running them one by one and lands in ``errors``
-    (index -> text). Returns index -> result."""
-    from ..simulation import simulate_batch
-
-    runs = list(scenarios)
-    try:
-        return dict(zip(runs, simulate_batch([scenarios[r] for r in runs], keep=keep, workers=1)))
-    except Exception:
-        results = {}
-        for run in runs:
-            try:
-                results[run] = simulate_batch([scenarios[run]], keep=keep, workers=1)[0]
-            except Exception as exc:
-                errors[run] = f"{type(exc).__name__}: {exc}"
-        return results
-
-
-def simulate_runs(
-    runs: Sequence[tuple[int, dict]], modules: tuple[str, ...] = (), measure: Callable[[Any], dict] | None = None
-) -> list[dict]:
-    """The Dask task: rows of the runs ``(index, raw scenario)``, in order."""
-    from ..scenarios import ScenarioError
-    from ..scenarios.loader import validate_scenario
-    from ..simulation import metrics_frame
-    from .run import import_modules
-
-    import_modules(modules)
-    scenarios, errors = {}, {}
-    for index, raw in runs:
-        try:
-            scenarios[index] = validate_scenario(raw, f"run {index}")
-        except ScenarioError as exc:
-            errors[index] = str(exc)
-    results = simulate_each(scenarios, errors, keep="full" if measure else "metrics")
-    done = [index for index, _ in runs if index in results]
-    frame = metrics_frame([results[index] for index in done]).drop(columns="scenario", errors="ignore")
-    metric_rows = dict(zip(done, frame.to_dict("records")))
-    rows = []
-    for index, raw in runs:
-        row = {"run": index, "name": raw.get("name"), "seed": raw.get("seed")}
-        metrics = metric_rows.get(index, {})
-        failure = metrics.pop("failure", None)
-        row.update(
-            {
-                "outcome": metrics.pop("outcome", None),
-                "bounded": metrics.pop("bounded", None),
-                "diverged_at": metrics.pop("diverged_at", None),
-                "error": errors.get(index) or failure,
-            }
-        )
-        row.update(metrics)
-        if measure is not None and index in results:
-            row.update(measure(results[index]))
-        rows.append(row)
-    return rows
 
 
 class RunEvaluator:

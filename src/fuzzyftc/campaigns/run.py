@@ -1,6 +1,6 @@
 """Running a campaign on Dask distributed: one task per chunk, results written as tasks finish.
 
-Each task (:func:`simulate_chunk`) builds its chunk's scenarios and runs them through
+Each task (:func:`~.tasks.simulate_chunk`) builds its chunk's scenarios and runs them through
 :func:`fuzzyftc.simulate_batch` (``keep="metrics"``, one thread: Dask gives each worker process one
 core), and returns the chunk's rows as a small Arrow table. The client keeps a bounded number
 of tasks in flight, writes each finished part atomically and records it
@@ -24,10 +24,9 @@ from typing import TYPE_CHECKING
 from .cluster import DEFAULT_DASHBOARD, dask_client
 from .spec import CampaignError
 from .storage import ResultStore
+from .tasks import simulate_chunk
 
 if TYPE_CHECKING:  # pragma: no cover
-    import pyarrow as pa
-
     from .plan import CampaignPlan
 
 #: seconds between two looks at the cluster's size (the number of tasks kept in flight follows it)
@@ -38,36 +37,8 @@ class CampaignFailed(CampaignError):
     """A campaign stopped by a chunk that failed (not by bad input); ``resume`` continues it."""
 
 
-def import_modules(modules) -> None:
-    """Import the modules or ``.py`` files that register a campaign's plants or controllers
-    (once per process; on a remote worker the same path must exist)."""
-    from ..modules import import_user_module
-
-    for spec in modules:
-        import_user_module(spec)
-
-
 def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
-
-
-def simulate_chunk(plan: CampaignPlan, chunk: int) -> pa.Table:
-    """Chunk ``chunk``'s rows (the Dask task). A run whose scenario is invalid or whose simulation
-    raises is a row with its error text; a diverged run is a row with its ``diverged_at``."""
-    from ..scenarios import ScenarioError
-    from .evaluate import simulate_each
-    from .storage import chunk_table
-
-    import_modules(plan.modules)
-    points = [plan.run_point(run) for run in plan.chunk_runs(chunk)]
-    scenarios, errors = {}, {}
-    for point in points:
-        try:
-            scenarios[point.run] = plan.scenario(point)
-        except ScenarioError as exc:
-            errors[point.run] = str(exc)
-    summaries = simulate_each(scenarios, errors)
-    return chunk_table(plan, points, summaries, errors)
 
 
 @dataclass

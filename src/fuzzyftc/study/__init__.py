@@ -21,7 +21,8 @@ from ..lazy_imports import lazy_entries
 
 if TYPE_CHECKING:  # the same names for static readers (type checkers, the API reference)
     from .report import write_study
-    from .run import StudyPlan, StudyResult, plan_study, run_study, scenario_identity
+    from .result import StudyResult
+    from .run import StudyPlan, plan_study, run_study, scenario_identity
     from .spec import StudySection, read_study_file
     from .stats import paired_comparison, ranking, stratified_bootstrap, verdict
 
@@ -31,7 +32,7 @@ __getattr__ = lazy_entries(
     {
         "write_study": "report",
         "StudyPlan": "run",
-        "StudyResult": "run",
+        "StudyResult": "result",
         "plan_study": "run",
         "run_study": "run",
         "scenario_identity": "run",

@@ -24,7 +24,7 @@ from ..metrics import to_json_ready
 from ..report.html import STYLE, _fmt, _img, _table
 from ..scenarios import dump_scenario
 from .figures import plot_front, plot_magnitudes, plot_pareto, plot_seed_spread, plot_sets, plot_trajectories
-from .run import StudyResult, pareto_axes
+from .result import StudyResult, pareto_axes
 from .stats import (
     deployability,
     edge_sentences,

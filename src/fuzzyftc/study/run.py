@@ -32,10 +32,11 @@ from ..scenarios.loader import ScenarioError, apply_overrides, validate_scenario
 from ..tuning.files import expand_sets, read_base
 from ..tuning.problem import TuningProblem
 from ..tuning.spec import TuneOptions, TuningError, digest
+from .result import StudyResult, pareto_axes
 from .spec import CONTROLLER_KEYS, StudySection
 
 if TYPE_CHECKING:  # pragma: no cover
-    import pandas as pd
+    pass
 
 #: the candidates each search hands to the test set
 CHOICES = ("constrained", "unconstrained")
@@ -284,29 +285,6 @@ def _validated(raw: dict, label: str):
         return validate_scenario(copy.deepcopy(raw), label)
     except ScenarioError as exc:
         raise TuningError(str(exc)) from None
-
-
-@dataclass
-class StudyResult:
-    """What :func:`run_study` measured."""
-
-    plan: StudyPlan
-    studies: dict  # (controller, tuning seed) -> optuna.Study
-    best: dict[str, dict[int, dict]]  # controller -> tuning seed -> parameters chosen under the constraints
-    unconstrained: dict[str, dict[int, dict]]  # controller -> tuning seed -> the best ignoring them
-    tuning_runs: dict[str, int]  # controller -> simulated runs spent tuning (all seeds)
-    test_rows: pd.DataFrame  # one row per (controller, tuning seed, choice, test run)
-    front_rows: pd.DataFrame | None = None  # the Pareto candidates on the test set (choice "front")
-    seconds: dict[str, float] = field(default_factory=dict)  # phase -> wall time
-
-
-def pareto_axes(plan: StudyPlan) -> tuple[str, str]:
-    """The Pareto fronts' axes (trial attribute labels): the first objective against the first
-    monitor (else the first constraint, else the objective again)."""
-    options = next(iter(plan.problems.values())).options
-    second = [*options.monitors, *options.constraints]
-    first = options.objectives[0].label
-    return first, (second[0].label if second else first)
 
 
 def front_candidates(study, x: str, y: str, points: int) -> list:
